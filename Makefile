@@ -1,0 +1,37 @@
+# omnifault: `make run` runs the main job, `make test` runs ruff and the test suite.
+# Both create .venv when it is missing and install the package with its pinned dependencies.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+EXTRAS := dev,mujoco,dask,video,bench
+
+.PHONY: run test install bench lint clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/omnifault reproduce-paper --out out/
+
+test: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy src/omnifault
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/nmpc.py
+	$(BIN)/python benchmarks/fdi.py
+
+clean:
+	rm -rf $(VENV) out build *.egg-info

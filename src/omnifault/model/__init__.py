@@ -1,0 +1,55 @@
+"""Kinematics, fault modes and obstacles of an N-wheel omnidirectional base."""
+
+from omnifault.model.faults import (
+    Fault,
+    FaultKind,
+    FaultSchedule,
+    fault_vectors,
+    locked_gamma,
+    mode_gamma,
+)
+from omnifault.model.kinematics import (
+    CasadiKinematics,
+    RobotParams,
+    actual_wheel_speeds,
+    body_to_world,
+    body_twist,
+    casadi_kinematics,
+    forward_kinematics,
+    inverse_kinematics,
+    rotation,
+    se2_exp,
+    step_exact,
+    step_rk4,
+    wheel_matrix,
+    world_to_body,
+    wrap_angle,
+)
+from omnifault.model.obstacles import Obstacle, clearance, min_clearance
+
+__all__ = [
+    "CasadiKinematics",
+    "Fault",
+    "FaultKind",
+    "FaultSchedule",
+    "Obstacle",
+    "RobotParams",
+    "actual_wheel_speeds",
+    "body_to_world",
+    "body_twist",
+    "casadi_kinematics",
+    "clearance",
+    "fault_vectors",
+    "forward_kinematics",
+    "inverse_kinematics",
+    "locked_gamma",
+    "min_clearance",
+    "mode_gamma",
+    "rotation",
+    "se2_exp",
+    "step_exact",
+    "step_rk4",
+    "wheel_matrix",
+    "world_to_body",
+    "wrap_angle",
+]
