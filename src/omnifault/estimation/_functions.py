@@ -1,0 +1,304 @@
+"""Compiled CasADi functions of the EKF equations (built once per geometry, stepped cheaply).
+
+Every filter in this package has the state ``x = [x, y, phi, g, o]``: the pose and the two fault
+parameters of *one* wheel (selected by a one-hot vector ``s``; ``s = 0`` leaves them unused). The
+actual wheel speeds are::
+
+    a = base_gamma * omega + base_offset          for the wheels not selected
+    a_j = g * omega_j + o                         for the selected wheel j
+
+and the pose is propagated with the project's exact discretisation
+(:attr:`omnifault.model.CasadiKinematics.step_jacobians`), whose Jacobians give ``F`` (the
+``g, o`` columns by the chain rule through ``a``) and the noise gain ``G = dq'/da`` for
+``Q = G diag(wheel_var) G^T``.
+
+The functions take one packed input vector and return one packed output vector, and are called
+through CasADi's buffer interface (no argument conversion): one bank step of four hypotheses costs
+a few microseconds of evaluation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from omnifault.model import RobotParams, casadi_kinematics
+
+FloatArray = NDArray[np.float64]
+
+NX = 5  #: filter state size: pose (3) + gamma + offset of one wheel
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Positions of named blocks (column-major ``rows x cols``) in a packed vector."""
+
+    slots: dict[str, tuple[int, int, int]]
+    size: int
+
+    @staticmethod
+    def of(blocks: list[tuple[str, int, int]]) -> Layout:
+        slots: dict[str, tuple[int, int, int]] = {}
+        off = 0
+        for name, rows, cols in blocks:
+            slots[name] = (off, rows, cols)
+            off += rows * cols
+        return Layout(slots, off)
+
+    def symbols(self, v: ca.SX) -> dict[str, ca.SX]:
+        return {
+            name: ca.reshape(v[off : off + r * c], r, c) for name, (off, r, c) in self.slots.items()
+        }
+
+    def views(self, buf: FloatArray) -> dict[str, FloatArray]:
+        """NumPy views ``(cols, rows)``: row ``h`` of a view is column ``h`` of the block."""
+        out = {}
+        for name, (off, r, c) in self.slots.items():
+            out[name] = buf[off : off + r * c].reshape(c, r)
+        return out
+
+
+class Compiled:
+    """A packed CasADi function evaluated in place on preallocated NumPy buffers."""
+
+    def __init__(self, fun: ca.Function, inp: Layout, out: Layout) -> None:
+        # the buffer interface moves nonzeros only: every entry must be structurally present
+        if fun.nnz_in(0) != inp.size or fun.nnz_out(0) != out.size:
+            raise RuntimeError(f"{fun.name()}: packed input/output must be dense")
+        self.fun = fun
+        self.inp_layout = inp
+        self.out_layout = out
+
+    def bind(self) -> tuple[dict[str, FloatArray], dict[str, FloatArray], Callable[[], None]]:
+        """Fresh buffers: ``(input views, output views, evaluate)``."""
+        ibuf = np.zeros(self.inp_layout.size)
+        obuf = np.zeros(self.out_layout.size)
+        buf, trigger = self.fun.buffer()
+        # the SWIG typemap takes the buffer and its size from one memoryview
+        buf.set_arg(0, memoryview(ibuf))  # type: ignore[call-arg, arg-type]
+        buf.set_res(0, memoryview(obuf))  # type: ignore[call-arg, arg-type]
+
+        def evaluate() -> None:
+            trigger()
+
+        # keep the buffers alive as long as the closure lives
+        evaluate.buffers = (buf, ibuf, obuf)  # type: ignore[attr-defined]
+        return self.inp_layout.views(ibuf), self.out_layout.views(obuf), evaluate
+
+
+def _chol3_inv(S: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Inverse and log-determinant of a 3x3 SPD matrix through its Cholesky factor."""
+    l11 = ca.sqrt(S[0, 0])
+    l21 = S[1, 0] / l11
+    l31 = S[2, 0] / l11
+    l22 = ca.sqrt(S[1, 1] - l21**2)
+    l32 = (S[2, 1] - l31 * l21) / l22
+    l33 = ca.sqrt(S[2, 2] - l31**2 - l32**2)
+    # inverse of the lower-triangular factor
+    m11 = 1 / l11
+    m22 = 1 / l22
+    m33 = 1 / l33
+    m21 = -l21 * m11 / l22
+    m32 = -l32 * m22 / l33
+    m31 = -(l31 * m11 + l32 * m21) / l33
+    Li = ca.vertcat(ca.horzcat(m11, 0, 0), ca.horzcat(m21, m22, 0), ca.horzcat(m31, m32, m33))
+    Sinv = ca.mtimes(Li.T, Li)
+    logdet = 2 * (ca.log(l11) + ca.log(l22) + ca.log(l33))
+    return Sinv, logdet
+
+
+def _sym(M: ca.SX) -> ca.SX:
+    return 0.5 * (M + M.T)
+
+
+def _predict_sym(
+    kin: ca.Function,
+    n: int,
+    x: ca.SX,
+    P: ca.SX,
+    omega: ca.SX,
+    g: ca.SX,
+    o: ca.SX,
+    s: ca.SX,
+    qw: ca.SX,
+    qfloor: ca.SX,
+    qth: ca.SX,
+    dt: ca.SX,
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Prediction of one filter: ``(x_pred, P_pred, F, Q, actual wheel speeds)``."""
+    base = g * omega + o
+    a = base + s * (x[3] * omega + x[4] - base)
+    qn, Jq, Ja = kin(x[0:3], a, ca.DM.ones(n), ca.DM.zeros(n), dt)
+    xn = ca.vertcat(qn, x[3], x[4])
+    top = ca.horzcat(Jq, ca.mtimes(Ja, s * omega), ca.mtimes(Ja, s))
+    F = ca.vertcat(top, ca.horzcat(ca.DM.zeros(2, 3), ca.DM.eye(2)))
+    Qq = ca.mtimes([Ja, ca.diag(qw), Ja.T]) + ca.diag(qfloor)
+    Qth = ca.diag(qth) * ca.sum1(s)
+    Q = ca.diagcat(Qq, Qth)
+    Pn = _sym(ca.mtimes([F, P, F.T]) + Q)
+    return xn, Pn, F, Q, a
+
+
+def _update_sym(
+    xn: ca.SX, Pn: ca.SX, z: ca.SX, r2: ca.SX
+) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Joseph-form update with the pose measurement: ``(x, P, innovation, S, NIS, loglik)``."""
+    e = z - xn[0:3]
+    e = ca.vertcat(e[0], e[1], ca.atan2(ca.sin(e[2]), ca.cos(e[2])))
+    R = ca.diag(r2)
+    S = _sym(Pn[0:3, 0:3] + R)
+    Sinv, logdet = _chol3_inv(S)
+    K = ca.mtimes(Pn[:, 0:3], Sinv)
+    Hm = ca.horzcat(ca.DM.eye(3), ca.DM.zeros(3, NX - 3))
+    IKH = ca.DM.eye(NX) - ca.mtimes(K, Hm)
+    Pu = _sym(ca.mtimes([IKH, Pn, IKH.T]) + ca.mtimes([K, R, K.T]))
+    xu = xn + ca.mtimes(K, e)
+    nis = ca.mtimes([e.T, Sinv, e])
+    ll = -0.5 * (nis + logdet + 3 * LOG_2PI)
+    return xu, Pu, e, S, nis, ll
+
+
+def _common_inputs(n: int, H: int) -> list[tuple[str, int, int]]:
+    return [
+        ("X", NX, H),
+        ("P", NX * NX, H),
+        ("omega", n, 1),
+        ("G", n, H),
+        ("O", n, H),
+        ("Sel", n, H),
+        ("qw", n, 1),
+        ("qfloor", 3, 1),
+        ("qth", 2, H),
+        ("dt", 1, 1),
+    ]
+
+
+@lru_cache(maxsize=32)
+def bank_function(params: RobotParams, H: int) -> Compiled:
+    """One predict + update step of a bank of ``H`` filters, plus the per-hypothesis separation.
+
+    Packed inputs: ``X (5,H), P (25,H), omega (n), G, O, Sel (n,H)`` (base fault vectors and the
+    one-hot estimated wheel of each hypothesis), ``qw (n)`` wheel-speed variances, ``qfloor (3)``,
+    ``qth (2,H)`` random-walk variances of ``g, o`` per sample, ``dt``, ``z (3)``, ``r2 (3)``
+    measurement variances, ``ref (H)`` one-hot decided hypothesis, ``Anom (n,H)`` nominal wheel
+    speeds of each hypothesis (its parameters at their prior mean) for the separation,
+    ``thvar (2)`` prior variances of ``g, o``.
+
+    Packed outputs: predicted ``Xp, Pp``, updated ``Xu, Pu``, innovations ``E (3,H)``,
+    ``S (9,H)``, ``NIS, LL (1,H)``, ``SEP (1,H)``: the KL divergence [nats]
+    ``KL(p_h || p_ref)`` of the measurement predicted by a freshly started hypothesis ``h``
+    (nominal mean, parameter prior) from the one predicted by the decided hypothesis, both from
+    the decided state with the current command, and ``LSEP (1,H)``: the mean part alone
+    ``1/2 d^T S^-1 d`` (what a wheel locked at the prior mean would show).
+    """
+    n = params.n_wheels
+    kin = casadi_kinematics(params).step_jacobians
+    inp = Layout.of(
+        _common_inputs(n, H)
+        + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Anom", n, H), ("thvar", 2, 1)]
+    )
+    v = ca.SX.sym("inp", inp.size)
+    a = inp.symbols(v)
+    outs: dict[str, list[ca.SX]] = {k: [] for k in ["Xp", "Pp", "Xu", "Pu", "E", "S", "NIS", "LL"]}
+    act = []
+    for h in range(H):
+        x = a["X"][:, h]
+        P = ca.reshape(a["P"][:, h], NX, NX)
+        xn, Pn, _F, _Q, ah = _predict_sym(
+            kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], a["qw"],
+            a["qfloor"], a["qth"][:, h], a["dt"],
+        )
+        xu, Pu, e, S, nis, ll = _update_sym(xn, Pn, a["z"], a["r2"])
+        for key, val in zip(
+            ["Xp", "Pp", "Xu", "Pu", "E", "S", "NIS", "LL"],
+            [xn, ca.vec(Pn), xu, ca.vec(Pu), e, ca.vec(S), nis, ll],
+            strict=True,
+        ):
+            outs[key].append(val)
+        act.append(ah)
+    # separation from the decided hypothesis' state, with the current command
+    ref = a["ref"]
+    Xref = ca.mtimes(a["X"], ref)
+    a_ref = ca.mtimes(ca.horzcat(*act), ref)
+    S_ref = ca.reshape(ca.mtimes(ca.horzcat(*outs["S"]), ref), 3, 3)
+    Sinv, logdet_ref = _chol3_inv(S_ref)
+    ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
+    q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
+    sep, lsep = [], []
+    for h in range(H):
+        qh, _Jq, Ja = kin(Xref[0:3], a["Anom"][:, h], ones, zeros, a["dt"])
+        d = qh - q_ref_next
+        d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
+        quad = ca.mtimes([d.T, Sinv, d])
+        # a freshly started hypothesis h also spreads its prediction by its parameter prior
+        s_h = a["Sel"][:, h]
+        B = ca.horzcat(ca.mtimes(Ja, s_h * a["omega"]), ca.mtimes(Ja, s_h))
+        S_h = S_ref + ca.mtimes([B, ca.diag(a["thvar"]), B.T])
+        _Sh_inv, logdet_h = _chol3_inv(_sym(S_h))
+        tr = ca.trace(ca.mtimes(Sinv, S_h))
+        sep.append(0.5 * (tr - 3 + quad + logdet_ref - logdet_h))
+        lsep.append(0.5 * quad)
+    blocks = [
+        ("Xp", NX, H),
+        ("Pp", NX * NX, H),
+        ("Xu", NX, H),
+        ("Pu", NX * NX, H),
+        ("E", 3, H),
+        ("S", 9, H),
+        ("NIS", 1, H),
+        ("LL", 1, H),
+        ("SEP", 1, H),
+        ("LSEP", 1, H),
+    ]
+    out = Layout.of(blocks)
+    vals = [ca.vec(ca.horzcat(*outs[k])) for k, _, _ in blocks[:-2]]
+    vals += [ca.vertcat(*sep), ca.vertcat(*lsep)]
+    fun = ca.Function(f"ekf_bank_{H}", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
+    return Compiled(fun, inp, out)
+
+
+@lru_cache(maxsize=32)
+def predict_function(params: RobotParams) -> Compiled:
+    """Prediction of one filter; outputs ``x (5), P (25), F (25), Q (25), a (n)``."""
+    n = params.n_wheels
+    kin = casadi_kinematics(params).step_jacobians
+    inp = Layout.of(_common_inputs(n, 1))
+    v = ca.SX.sym("inp", inp.size)
+    a = inp.symbols(v)
+    P = ca.reshape(a["P"], NX, NX)
+    xn, Pn, F, Q, act = _predict_sym(
+        kin, n, a["X"], P, a["omega"], a["G"], a["O"], a["Sel"], a["qw"], a["qfloor"], a["qth"],
+        a["dt"],
+    )
+    out = Layout.of([("x", NX, 1), ("P", NX * NX, 1), ("F", NX * NX, 1), ("Q", NX * NX, 1),
+                     ("a", n, 1)])
+    vals = [xn, ca.vec(Pn), ca.vec(F), ca.vec(Q), act]
+    fun = ca.Function("ekf_predict", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
+    return Compiled(fun, inp, out)
+
+
+@lru_cache(maxsize=32)
+def update_function() -> Compiled:
+    """Joseph-form update of one filter; outputs ``x, P, e (3), S (9), nis, ll``."""
+    inp = Layout.of([("x", NX, 1), ("P", NX * NX, 1), ("z", 3, 1), ("r2", 3, 1)])
+    v = ca.SX.sym("inp", inp.size)
+    a = inp.symbols(v)
+    xu, Pu, e, S, nis, ll = _update_sym(a["x"], ca.reshape(a["P"], NX, NX), a["z"], a["r2"])
+    out = Layout.of([("x", NX, 1), ("P", NX * NX, 1), ("e", 3, 1), ("S", 9, 1), ("nis", 1, 1),
+                     ("ll", 1, 1)])
+    vals = [xu, ca.vec(Pu), e, ca.vec(S), nis, ll]
+    fun = ca.Function("ekf_update", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
+    return Compiled(fun, inp, out)
+
+
+def as_matrix(view: Any, rows: int, cols: int) -> FloatArray:
+    """A column-major packed block as a proper ``rows x cols`` array (copy)."""
+    return np.asarray(view, dtype=float).reshape(cols, rows).T.copy()
