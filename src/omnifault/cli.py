@@ -1,0 +1,479 @@
+"""Command-line interface: thin wrappers that parse arguments, call the public API and print."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import typer
+
+app = typer.Typer(
+    name="omnifault",
+    help="Fault-tolerant navigation of omnidirectional mobile robots.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+bench_app = typer.Typer(help="Benchmarks that measure and print figures.", no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+
+
+def fail(message: str, code: int = 2) -> None:
+    """Print a clear error (no traceback) and exit."""
+    typer.secho(f"error: {message}", fg=typer.colors.RED, err=True)
+    raise typer.Exit(code)
+
+
+# --- analysis: omnifault lie -------------------------------------------------------------
+
+
+@app.command("lie")
+def lie_command(
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per mode."),
+    wheels: int = typer.Option(3, "--wheels", help="Number of evenly spaced wheels N (>= 3)."),
+    radius: float = typer.Option(0.05, "--radius", help="Wheel radius r [m] (> 0)."),
+    body_radius: float = typer.Option(
+        0.20, "--body-radius", help="Body radius L, centre to wheel contact [m] (> 0)."
+    ),
+    angles: str | None = typer.Option(
+        None, "--angles", help="Wheel angles in degrees, comma separated (overrides --wheels)."
+    ),
+    max_failed: int = typer.Option(
+        2, "--max-failed", help="Analyse every set of up to this many failed wheels."
+    ),
+    check: bool = typer.Option(
+        True, "--check/--no-check", help="Cross-check each mode numerically on 73 headings."
+    ),
+) -> None:
+    """Lie algebra rank condition (controllability) of every fault mode."""
+    import json
+
+    from omnifault.analysis import analyse_modes, numeric_check
+    from omnifault.model import RobotParams
+
+    try:
+        if angles is not None:
+            try:
+                degs = [float(a) for a in angles.split(",") if a.strip()]
+            except ValueError:
+                fail(f"--angles must be comma-separated numbers in degrees, got {angles!r}")
+            params = RobotParams.from_degrees(
+                degs, wheel_radius=radius, body_radius=body_radius
+            )
+        else:
+            params = RobotParams.regular(wheels, wheel_radius=radius, body_radius=body_radius)
+        results = analyse_modes(params, max_failed=max_failed)
+    except ValueError as exc:
+        fail(str(exc))
+        return
+    checks = [numeric_check(params, m.failed_wheels) for m in results] if check else []
+
+    if as_json:
+        out = []
+        for k, m in enumerate(results):
+            d = m.to_dict()
+            if checks:
+                c = checks[k]
+                d["numeric_check"] = {
+                    "n_phi": int(c.phis.size),
+                    "ranks": sorted({int(v) for v in c.ranks}),
+                    "max_det_error": float(abs(c.dets - c.det_value).max()),
+                    "field_error": c.field_error,
+                    "bracket_error": c.bracket_error,
+                    "agrees": c.agrees,
+                }
+            out.append(d)
+        typer.echo(json.dumps(out, indent=2))
+        return
+
+    from rich import box
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    angles_deg = ", ".join(f"{a:g}" for a in params.wheel_angles_deg)
+    table = Table(
+        title=(
+            f"Lie algebra rank condition: {params.n_wheels} wheels at [{angles_deg}] deg, "
+            f"r = {params.wheel_radius:g} m, L = {params.body_radius:g} m"
+        ),
+        box=box.SIMPLE_HEAD,
+    )
+    table.add_column("mode", no_wrap=True)
+    table.add_column("basis", no_wrap=True)
+    table.add_column("rank", justify="right")
+    table.add_column("det(basis)", no_wrap=True)
+    table.add_column("value", justify="right", no_wrap=True)
+    table.add_column("LARC")
+    if checks:
+        table.add_column("grid")
+    for k, m in enumerate(results):
+        row = [
+            str(m.mode),
+            escape(" ".join(m.basis) or "-"),
+            str(m.rank),
+            escape(m.det_expr),
+            f"{m.det_value:.3g}",
+            "[green]yes[/green]" if m.controllable else "[red]no[/red]",
+        ]
+        if checks:
+            row.append("ok" if checks[k].agrees else "[red]MISMATCH[/red]")
+        table.add_row(*row)
+    console = Console()
+    console.print(table)
+    console.print(
+        "LARC: rank 3 and det(basis) free of phi, i.e. controllable at every heading. "
+        + (
+            f"grid: the model's fields and their brackets, by algorithmic differentiation, "
+            f"give the same rank and determinant at {checks[0].phis.size} headings."
+            if checks
+            else ""
+        ),
+        soft_wrap=False,
+    )
+    for m in results:
+        if m.brackets:
+            console.print(escape(f"mode {m.mode}: " + "; ".join(m.bracket_fields)), soft_wrap=True)
+
+# --- control: omnifault bench nmpc -------------------------------------------------------
+
+# --- estimation: omnifault bench fdi -----------------------------------------------------
+
+
+@bench_app.command("fdi")
+def bench_fdi(
+    quick: bool = typer.Option(False, "--quick", help="Smoke test: a few runs only."),
+    seed: int = typer.Option(0, "--seed", help="Root seed of the runs."),
+    out: Path = typer.Option(
+        Path("benchmarks/results/fdi.json"), "--out", help="JSON file with every figure and run."
+    ),
+) -> None:
+    """Fault detection and isolation: delays vs the information bound, false alarms, cost."""
+    from omnifault.estimation.benchmark import format_report, run_fdi_benchmark
+
+    if seed < 0:
+        fail(f"--seed must be >= 0, got {seed}")
+    rep = run_fdi_benchmark(
+        quick=quick, seed=seed, out=out, progress=lambda m: typer.echo(m, err=True)
+    )
+    typer.echo(format_report(rep))
+    typer.echo(f"wrote {out}")
+
+
+# --- sim: omnifault run / reproduce-paper / scenarios / scenario show --------------------
+
+scenario_app = typer.Typer(help="Show built-in scenarios.", no_args_is_help=True)
+app.add_typer(scenario_app, name="scenario")
+
+
+def _load(name_or_path: str) -> Any:
+    from omnifault.config import ScenarioError, load_scenario
+
+    try:
+        return load_scenario(name_or_path)
+    except ScenarioError as err:
+        fail(str(err))
+
+
+def _print_metrics(rows: list[dict[str, Any]]) -> None:
+    """One column per run, one row per metric (fits a narrow terminal)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    def f(v: Any, d: int = 2) -> str:
+        return "–" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
+
+    table = Table(title=f"omnifault run: {rows[0]['scenario']}")
+    table.add_column("metric")
+    for m in rows:
+        table.add_column(m["controller"])
+    lines: list[tuple[str, Any]] = [
+        ("status", lambda m: m["status"]),
+        ("waypoints", lambda m: f"{m['waypoints_reached']}/{m['waypoints_total']}"),
+        ("time to goal [s]", lambda m: f(m["time_to_goal_s"], 1)),
+        ("faults", lambda m: ", ".join(
+            f"wheel {x['wheel']} {x['kind']} @ {x['time_s']:g} s" for x in m["faults"]) or "none"),
+        ("detected", lambda m: f"wheel {m['detection']['wheel']}"
+            if m["detection"]["detected"] else "no"),
+        ("delay / bound [s]", lambda m: f"{f(m['detection']['delay_s'])} / "
+            f"{f(m['detection']['bound_s'])}"),
+        ("false alarms", lambda m: str(m["detection"]["false_alarms"])),
+        ("tracking RMSE [m]", lambda m: f(m["tracking_rmse_m"], 3)),
+        ("min clearance [m]", lambda m: f(m["min_clearance_m"], 3)),
+        ("collisions", lambda m: str(m["collisions"])),
+        ("solve median/p95/max [ms]", lambda m: "/".join(
+            f(m["solver"][k]) for k in ("median_ms", "p95_ms", "max_ms"))),
+        ("solver failures/fallbacks", lambda m: f"{m['solver']['failures']}/"
+            f"{m['solver']['fallbacks']}"),
+        ("wall time [s]", lambda m: f(m["wall_time_s"])),
+    ]
+    for label, get in lines:
+        table.add_row(label, *(get(m) for m in rows))
+    Console().print(table)
+
+
+@app.command("run")
+def run_cmd(
+    scenario: str = typer.Argument(..., help="Built-in scenario name or YAML path."),
+    out: Path | None = typer.Option(None, "--out", help="Write metrics, trajectory, figures."),
+    seed: int | None = typer.Option(None, "--seed", help="Noise seed (default: scenario's)."),
+    fault: list[str] | None = typer.Option(
+        None, "--fault", help="Replace the faults: WHEEL@TIME[:KIND[=VALUE]] (repeatable)."
+    ),
+    no_fault: bool = typer.Option(False, "--no-fault", help="Run without any fault."),
+    controller: list[str] | None = typer.Option(
+        None, "--controller", help="fault-aware | oracle | unaware (repeatable to compare)."
+    ),
+    no_plots: bool = typer.Option(False, "--no-plots", help="Skip the figures."),
+    animate: bool = typer.Option(False, "--animate", help="Also write an animation (GIF/MP4)."),
+    fmt: str = typer.Option("png", "--format", help="Figure format: png | svg | pdf."),
+) -> None:
+    """Run one mission (or one per controller) and print a summary."""
+    from rich.progress import Progress
+
+    from omnifault.config import ScenarioError, with_overrides
+    from omnifault.sim import CONTROLLERS, Simulator
+
+    sc = _load(scenario)
+    try:
+        sc = with_overrides(sc, faults=fault, no_fault=no_fault, seed=seed)
+    except ScenarioError as err:
+        fail(str(err))
+    ctrls = controller or ["fault-aware"]
+    for c in ctrls:
+        if c not in CONTROLLERS:
+            fail(f"--controller must be one of {', '.join(CONTROLLERS)}; got {c!r}")
+    if fmt not in ("png", "svg", "pdf"):
+        fail(f"--format must be png, svg or pdf; got {fmt!r}")
+    sim = Simulator()
+    rows = []
+    for c in ctrls:
+        with Progress(transient=True) as bar:
+            task = bar.add_task(f"{sc.name} [{c}]", total=None)
+            res = sim.run(sc, controller=c,
+                          progress=lambda k, total, t=task: bar.update(t, completed=k, total=total))
+        rows.append(res.metrics)
+        if out is not None:
+            target = out / c if len(ctrls) > 1 else out
+            res.save(target, figures=not no_plots, fmt=fmt, animate=animate)
+            typer.echo(f"wrote {target}/")
+    _print_metrics(rows)
+
+
+@app.command("reproduce-paper")
+def reproduce_paper_cmd(
+    out: Path = typer.Option(Path("out"), "--out", help="Output directory."),
+    no_plots: bool = typer.Option(False, "--no-plots", help="Skip the figures."),
+) -> None:
+    """Modes 0-3 on `paper` and `paper-obstacles` with all three controllers; report.md."""
+    from omnifault.sim.paper import reproduce_paper
+
+    def on_run(name: str, mode: int, ctrl: str, res: Any) -> None:
+        m = res.metrics
+        d = m["detection"]["delay_s"]
+        typer.echo(
+            f"{name:16s} mode {mode} {ctrl:12s} {m['status']:14s} "
+            f"waypoints {m['waypoints_reached']}/{m['waypoints_total']}  "
+            f"delay {'–' if d is None else f'{d:.2f} s'}"
+        )
+
+    rep = reproduce_paper(out, figures=not no_plots, on_run=on_run)
+    typer.echo(f"wrote {rep.report_path}")
+
+
+@app.command("scenarios")
+def scenarios_cmd() -> None:
+    """List the built-in scenarios."""
+    from omnifault.config import list_scenarios, load_scenario
+
+    for name in list_scenarios():
+        desc = " ".join(load_scenario(name).description.split())
+        typer.echo(f"{name:24s} {desc}")
+
+
+@scenario_app.command("show")
+def scenario_show_cmd(name: str = typer.Argument(..., help="Built-in name or YAML path.")) -> None:
+    """Print a scenario's YAML."""
+    from omnifault.config import ScenarioError, scenario_text
+
+    try:
+        _, text = scenario_text(name)
+    except ScenarioError as err:
+        fail(str(err))
+    typer.echo(text.rstrip())
+
+
+# --- campaign: omnifault campaign / report -----------------------------------------------
+
+
+def _campaign_lines(summary: dict) -> list[str]:
+    lines = []
+    for name, s in summary.get("per_controller", {}).items():
+        succ = s["success"]
+        ci = succ.get("ci95")
+        rate = (
+            f"{100 * succ['rate']:5.1f} % [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+            if succ.get("rate") is not None and ci else "    – "
+        )
+        delay = s["detection"]["delay_s"]
+        med = f"{delay['median']:.2f} s" if delay.get("median") is not None else "–"
+        lines.append(
+            f"  {name:<12} success {rate} ({succ['k']}/{succ['n']})  detection delay median "
+            f"{med}  collisions {s['collisions']['k']}  errors {s['errors']}"
+        )
+    return lines
+
+
+@app.command("campaign")
+def campaign_command(
+    file: str = typer.Argument(..., help="Campaign YAML file, or a built-in campaign name."),
+    out: str = typer.Option(..., "--out", "-o", help="Output directory (resumes if it exists)."),
+    workers: int | None = typer.Option(
+        None, "--workers", "-w", help="Local worker processes (default: one per CPU; 0: here)."
+    ),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Run on a Dask cluster: scheduler address tcp://HOST:PORT."
+    ),
+    dask_local: int | None = typer.Option(
+        None, "--dask-local", help="Start a Dask LocalCluster with N worker processes."
+    ),
+    runs: int | None = typer.Option(None, "--runs", help="Override the file's number of runs."),
+    replay_id: str | None = typer.Option(
+        None, "--replay", metavar="RUN_ID",
+        help="Re-run one row alone: RUN (every controller) or RUN:CONTROLLER.",
+    ),
+    compare: str | None = typer.Option(
+        None, "--compare", help="With --replay: campaign directory whose row to check against."
+    ),
+    retry_errors: bool = typer.Option(False, "--retry-errors", help="Re-run rows with errors."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
+    no_plots: bool = typer.Option(False, "--no-plots", help="No figures."),
+    fmt: str = typer.Option("png", "--format", help="Figure format: png, svg or pdf."),
+) -> None:
+    """Run a Monte Carlo fault-injection campaign (or replay one of its rows)."""
+    from pathlib import Path
+
+    from omnifault.campaign import CampaignError, load_campaign, replay, run_campaign
+    from omnifault.config import ScenarioError
+
+    if fmt not in ("png", "svg", "pdf"):
+        fail(f"--format must be png, svg or pdf, got {fmt!r}")
+    try:
+        campaign = load_campaign(file)
+        if runs is not None:
+            campaign = campaign.with_runs(runs)
+        if replay_id is not None:
+            results = replay(campaign, replay_id, out, compare_with=compare,
+                             figures=not no_plots)
+            bad = False
+            for r in results:
+                status = (r.metrics or {}).get("status", "error")
+                typer.echo(
+                    f"run {r.run} {r.controller}: seed {r.seed}, {status}"
+                    + (f" ({r.error})" if r.error else "") + f" -> {r.out_dir}"
+                )
+                if r.differences is not None:
+                    if r.differences:
+                        bad = True
+                        typer.echo("  differs from the campaign row: " + "; ".join(r.differences))
+                    else:
+                        typer.echo("  identical to the campaign row (wall-clock timings aside)")
+            if bad:
+                raise typer.Exit(1)
+            return
+        outcome = run_campaign(
+            campaign, out, workers=workers, scheduler=scheduler, dask_local=dask_local,
+            progress=not no_progress, retry_errors=retry_errors, figures=not no_plots, fmt=fmt,
+        )
+    except KeyboardInterrupt:
+        from omnifault.campaign.results import JOURNAL
+
+        journal = Path(out) / JOURNAL
+        n = journal.read_bytes().count(b"\n") if journal.is_file() else 0
+        typer.secho(
+            f"interrupted: {n} finished rows are saved in {out}; run the same command again to "
+            "resume", fg=typer.colors.YELLOW, err=True,
+        )
+        raise typer.Exit(130) from None
+    except (CampaignError, ScenarioError, ValueError) as err:
+        fail(str(err))
+        return
+    s = outcome.summary or {}
+    typer.echo(
+        f"{campaign.name}: {outcome.new_rows} new rows, {outcome.resumed_rows} resumed, on "
+        f"{outcome.executor}, {outcome.wall_time_s:.1f} s; sampled scenarios redrawn "
+        f"{s.get('redraws', {}).get('total', 0)} times"
+    )
+    for line in _campaign_lines(s):
+        typer.echo(line)
+    typer.echo(f"results: {Path(out) / 'results.parquet'}, report: {Path(out) / 'report.md'}")
+
+
+@app.command("report")
+def report_command(
+    directory: str = typer.Argument(..., help="Campaign directory (or a results file)."),
+    no_plots: bool = typer.Option(False, "--no-plots", help="No figures."),
+    fmt: str = typer.Option("png", "--format", help="Figure format: png, svg or pdf."),
+) -> None:
+    """Rebuild a campaign's summary.json, report.md and figures from its results file."""
+    from omnifault.campaign import build_report
+
+    if fmt not in ("png", "svg", "pdf"):
+        fail(f"--format must be png, svg or pdf, got {fmt!r}")
+    try:
+        summary, files = build_report(directory, figures=not no_plots, fmt=fmt)
+    except ValueError as err:
+        fail(str(err))
+        return
+    typer.echo(f"{summary.get('campaign')}: {summary['rows']} rows, {summary['runs']} runs")
+    for line in _campaign_lines(summary):
+        typer.echo(line)
+    for f in files:
+        typer.echo(f"wrote {f}")
+
+
+# --- physics: omnifault validate-mujoco --------------------------------------------------
+
+
+@app.command("validate-mujoco")
+def validate_mujoco_cmd(
+    out: Path | None = typer.Option(None, "--out", help="Write the result as JSON here."),
+    timestep: float | None = typer.Option(None, "--timestep", help="Physics step [s]."),
+    noslip: int | None = typer.Option(None, "--noslip", help="No-slip solver iterations."),
+    cone: str | None = typer.Option(None, "--cone", help="Friction cone: elliptic | pyramidal."),
+    duration: float = typer.Option(2.0, "--duration", help="Length of each run [s] (>= 1)."),
+    timing: bool = typer.Option(True, "--timing/--no-timing", help="Time a plant step too."),
+) -> None:
+    """Validate the MuJoCo plant: steady-state slip, transients, faults, step cost."""
+    import pydantic
+
+    try:
+        from omnifault.sim.mujoco_plant import MujocoSettings
+        from omnifault.sim.physics_validation import (
+            format_validation,
+            validate_mujoco,
+            write_validation,
+        )
+    except ImportError as err:  # pragma: no cover - depends on the optional extra
+        fail(f"validate-mujoco needs the 'mujoco' extra (pip install omnifault[mujoco]): {err}")
+    given = {"timestep": timestep, "noslip_iterations": noslip, "cone": cone}
+    try:
+        settings = MujocoSettings(**{k: v for k, v in given.items() if v is not None})
+    except pydantic.ValidationError as err:
+        e = err.errors()[0]
+        fail(f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']} (got {e.get('input')!r})")
+    try:
+        result = validate_mujoco(settings=settings, duration=duration, timing=timing)
+    except ValueError as err:
+        fail(str(err))
+    typer.echo(format_validation(result))
+    if out is not None:
+        typer.echo(f"wrote {write_validation(result, out)}")
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,14 @@
+name: double-fault
+description: >-
+  Wheel 3 locks at t = 8 s and wheel 1 at t = 16 s: two wheels cannot steer three degrees of
+  freedom, so the robot must detect the second fault and stop safely.
+robot: {wheel_radius: 0.05, body_radius: 0.20, wheel_angles_deg: [0, 120, 240],
+        max_wheel_speed: 20.0, footprint_radius: 0.25}
+dt: 0.1
+duration: 60.0
+start: [0.0, 0.0, 0.0]
+waypoints: [[2, 0], [4, 2], [2, 4], [0, 4], [0, 2]]
+waypoint_tolerance: 0.10
+obstacles: [{x: 3.0, y: 1.0, radius: 0.3}]
+faults: [{wheel: 3, time: 8.0, kind: locked}, {wheel: 1, time: 16.0, kind: locked}]
+noise: {pose_std: [0.01, 0.01, 0.01], wheel_std: 0.05, seed: 0}

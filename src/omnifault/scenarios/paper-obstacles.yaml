@@ -1,0 +1,16 @@
+name: paper-obstacles
+description: >-
+  The paper's mission with obstacles on the path (Fig. 6); wheel 3 locks at t = 10 s.
+robot: {wheel_radius: 0.05, body_radius: 0.20, wheel_angles_deg: [0, 120, 240],
+        max_wheel_speed: 20.0, footprint_radius: 0.25}
+dt: 0.1
+duration: 80.0
+start: [0.0, 0.0, 0.0]
+waypoints: [[2, 0], [4, 2], [2, 4], [0, 4], [0, 2]]
+waypoint_tolerance: 0.10
+obstacles:
+  - {x: 3.0, y: 1.0, radius: 0.3}
+  - {x: 3.0, y: 3.0, radius: 0.3}
+  - {x: 1.0, y: 4.0, radius: 0.25}
+faults: [{wheel: 3, time: 10.0, kind: locked}]
+noise: {pose_std: [0.01, 0.01, 0.01], wheel_std: 0.05, seed: 0}

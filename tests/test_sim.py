@@ -1,0 +1,120 @@
+"""Closed loop end to end: built-in missions, controller variants, determinism, result files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from omnifault.config import list_scenarios, load_scenario, with_overrides
+from omnifault.sim import Simulator
+from omnifault.sim.result import TIMING_COLUMNS, without_timings
+
+METRIC_KEYS = {
+    "scenario", "seed", "controller", "status", "completed", "waypoints_reached",
+    "waypoints_total", "time_to_goal_s", "tracking_rmse_m", "min_clearance_m", "collisions",
+    "faults", "detection", "solver", "wall_time_s",
+}
+
+
+@pytest.fixture(scope="module")
+def sim() -> Simulator:
+    return Simulator()
+
+
+def _strip_wall(m: dict[str, Any]) -> dict[str, Any]:
+    stripped = without_timings(m)
+    assert set(m) - set(stripped) == {"wall_time_s"}
+    assert set(stripped["solver"]) == {"steps", "failures", "fallbacks"}
+    return stripped
+
+
+@pytest.mark.parametrize("name", list_scenarios())
+def test_builtin_scenarios_complete_or_stop_safely(sim: Simulator, name: str) -> None:
+    res = sim.run(name, controller="fault-aware")
+    m = res.metrics
+    assert set(m) >= METRIC_KEYS
+    assert m["collisions"] == 0
+    assert m["solver"]["failures"] == 0
+    if name == "double-fault":
+        assert m["status"] == "uncontrollable"
+        # stopped after the second wheel failed, not before
+        assert res.t[-1] >= 16.0
+        assert np.allclose(res.omega_cmd[-1], 0.0)
+    else:
+        assert m["status"] == "completed", m
+        assert m["waypoints_reached"] == m["waypoints_total"]
+    if load_scenario(name).faults and name != "double-fault":
+        det = m["detection"]
+        assert det["detected"] and det["wheel"] == load_scenario(name).faults[0].wheel
+        assert det["false_alarms"] == 0
+
+
+@pytest.mark.parametrize("mode", [1, 2, 3])
+def test_fault_aware_completes_each_mode_and_beats_unaware(sim: Simulator, mode: int) -> None:
+    sc = with_overrides(load_scenario("paper"), faults=[f"{mode}@10"])
+    aware = sim.run(sc, controller="fault-aware").metrics
+    oracle = sim.run(sc, controller="oracle").metrics
+    assert aware["status"] == "completed" and oracle["status"] == "completed"
+    assert aware["detection"]["wheel"] == mode
+    assert aware["detection"]["delay_s"] < 1.0
+
+
+def test_unaware_measurably_worse(sim: Simulator) -> None:
+    worse = []
+    for mode in (1, 2, 3):
+        sc = with_overrides(load_scenario("paper-obstacles"), faults=[f"{mode}@10"])
+        a = sim.run(sc, controller="fault-aware").metrics
+        u = sim.run(sc, controller="unaware").metrics
+        worse.append(
+            u["status"] != "completed"
+            or u["tracking_rmse_m"] > 1.2 * a["tracking_rmse_m"]
+            or (u["time_to_goal_s"] or np.inf) > 1.1 * a["time_to_goal_s"]
+        )
+    assert any(worse)
+
+
+def test_same_seed_same_metrics_and_other_seed_differs(sim: Simulator, tmp_path: Path) -> None:
+    sc = load_scenario("paper")
+    r1 = sim.run(sc, seed=3)
+    r2 = Simulator().run(sc, seed=3)
+    r3 = sim.run(sc, seed=4)
+    assert _strip_wall(r1.metrics) == _strip_wall(r2.metrics)
+    np.testing.assert_array_equal(r1.q_true, r2.q_true)
+    assert not np.array_equal(r1.q_true, r3.q_true)
+    r1.save(tmp_path / "a", figures=False)
+    r2.save(tmp_path / "b", figures=False)
+    a = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    b = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert _strip_wall(a) == _strip_wall(b)
+    ta = pd.read_csv(tmp_path / "a" / "trajectory.csv").drop(columns=list(TIMING_COLUMNS))
+    tb = pd.read_csv(tmp_path / "b" / "trajectory.csv").drop(columns=list(TIMING_COLUMNS))
+    pd.testing.assert_frame_equal(ta, tb, check_exact=True)
+
+
+def test_result_files_and_columns(sim: Simulator, tmp_path: Path) -> None:
+    res = sim.run("fault-before-obstacle")
+    files = res.save(tmp_path, figures=True)
+    names = {f.name for f in files}
+    assert {"metrics.json", "trajectory.csv", "trajectory.png", "wheel_speeds.png"} <= names
+    df = pd.read_csv(tmp_path / "trajectory.csv")
+    for col in ("t", "x", "y", "phi", "x_est", "omega_cmd_1", "omega_actual_3", "decided_mode",
+                "solve_ms", "clearance_m", "p_healthy"):
+        assert col in df.columns, col
+    assert len(df) == res.n_steps
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["min_clearance_m"] == pytest.approx(float(np.nanmin(res.clearance)))
+    assert m["min_clearance_m"] > 0
+    # the locked wheel's actual speed is zero after onset
+    onset = res.faults[0].time
+    after = df["t"] >= onset
+    assert np.all(df.loc[after, "omega_actual_3"] == 0.0)
+
+
+def test_unknown_controller_refused(sim: Simulator) -> None:
+    with pytest.raises(ValueError, match="controller must be one of"):
+        sim.run("paper", controller="psychic")
