@@ -137,6 +137,35 @@ def lie_command(
 
 # --- control: omnifault bench nmpc -------------------------------------------------------
 
+
+@bench_app.command("nmpc")
+def bench_nmpc(
+    quick: bool = typer.Option(False, "--quick", help="Short run (60 steps per mode)."),
+    out: str = typer.Option("benchmarks/results/nmpc.json", "--out", help="JSON file of figures."),
+    solvers: str = typer.Option(
+        "sqp,ipopt,do-mpc",
+        "--solvers",
+        help="Comma-separated subset of sqp, ipopt, do-mpc (also sqpmethod-qrqp, "
+        "sqpmethod-osqp, sqpmethod-qpoases: slow).",
+    ),
+    horizons: str = typer.Option("", "--horizons", help="Comma-separated N of the scaling study."),
+) -> None:
+    """NMPC solve times: structured SQP vs CasADi + Ipopt (warm) vs do-mpc."""
+    from omnifault.control.benchmark import ALTERNATIVES, SOLVERS, run_nmpc_benchmark
+
+    names = [s.strip() for s in solvers.split(",") if s.strip()]
+    bad = [s for s in names if s not in SOLVERS + ALTERNATIVES]
+    if not names or bad:
+        fail(f"--solvers {solvers!r}: allowed are {', '.join(SOLVERS + ALTERNATIVES)}")
+    try:
+        hs = [int(h) for h in horizons.split(",") if h.strip()] or None
+    except ValueError:
+        fail(f"--horizons {horizons!r}: give comma-separated integers")
+    if hs is not None and any(h < 1 for h in hs):
+        fail(f"--horizons {horizons!r}: every horizon must be >= 1")
+    run_nmpc_benchmark(quick=quick, solvers=names, horizons=hs, out=out)
+
+
 # --- estimation: omnifault bench fdi -----------------------------------------------------
 
 

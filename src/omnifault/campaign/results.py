@@ -1,0 +1,374 @@
+"""Campaign results: the append-only journal, the results table and how rows are compared.
+
+Files in a campaign directory:
+
+``journal.jsonl``
+    One JSON record per finished (run, controller), appended and flushed to disk (``fsync``) the
+    moment it arrives: the source of truth, and what a re-run reads to resume. A line torn by a
+    crash while being written is dropped on the next start.
+``results.parquet`` and ``results.csv``
+    The table (one row per (run, controller), sorted by run then controller), rewritten
+    atomically from the journal at checkpoints and when the campaign stops for any reason.
+``campaign.json``
+    The campaign file as validated, the base scenario and its fingerprint (resuming into a
+    directory that holds another campaign is refused).
+
+Columns: ``run, controller, seed, redraws, status, error``, the sampled parameters as
+``param.<path>`` (lists and mappings flattened to their leaves, e.g. ``param.start[0]``,
+``param.obstacles[1].x``), every metric of ``metrics.json`` (nested ones flattened with ``_``:
+``detection_delay_s``, ``solver_median_ms``; the first fault as ``fault_wheel``,
+``fault_time_s``, ``fault_kind``), then ``n_wheels, dt, worker, elapsed_s, cpu_s`` (where the
+row ran, its wall and CPU seconds) and JSON columns
+``params_json``, ``metrics_json`` (the run's exact ``metrics.json``), ``path_xy`` (decimated
+driven path), ``layout_json`` (start, waypoints, obstacles, footprint of the sampled scenario)
+and ``error_detail`` (traceback).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+#: Metrics that are measured wall-clock times: they differ between two executions of the same
+#: run and are left out when runs are compared for identity.
+MEASURED_METRICS: tuple[str, ...] = (
+    "wall_time_s", "solver.median_ms", "solver.p95_ms", "solver.max_ms",
+)
+#: Table columns that record where or how fast a row ran (not what it computed).
+MEASURED_COLUMNS: tuple[str, ...] = (
+    "wall_time_s", "solver_median_ms", "solver_p95_ms", "solver_max_ms", "worker", "elapsed_s",
+    "cpu_s", "error_detail",
+)
+KEY_COLUMNS: tuple[str, ...] = ("run", "controller", "seed", "redraws", "status", "error")
+
+JOURNAL = "journal.jsonl"
+RESULTS_PARQUET = "results.parquet"
+RESULTS_CSV = "results.csv"
+META = "campaign.json"
+
+
+class Journal:
+    """Append-only JSON-lines file of finished rows, flushed and synced per row."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._fh: Any = None
+
+    def load(self) -> list[dict[str, Any]]:
+        """Records on disk; a torn last line (crash mid-write) is cut off the file."""
+        if not self.path.exists():
+            return []
+        with open(self.path, "rb") as fh:
+            data = fh.read()
+        records: list[dict[str, Any]] = []
+        good = 0
+        lines = data.split(b"\n")
+        for line in lines[:-1]:  # the last piece is empty, or a line torn mid-write
+            if line.strip():
+                try:
+                    records.append(json.loads(line))
+                except json.JSONDecodeError:
+                    break
+            good += len(line) + 1
+        if good != len(data):
+            with open(self.path, "r+b") as fh:
+                fh.truncate(good)
+        return records
+
+    def append(self, record: dict[str, Any]) -> None:
+        if self._fh is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open
+        self._fh.write(json.dumps(record, allow_nan=True) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+def layout_of(scenario: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The map of a scenario mapping: start, waypoints, obstacles, footprint radius."""
+    if scenario is None:
+        return None
+    return {
+        "start": scenario.get("start"),
+        "waypoints": scenario.get("waypoints"),
+        "obstacles": scenario.get("obstacles"),
+        "footprint_radius": (scenario.get("robot") or {}).get("footprint_radius"),
+    }
+
+
+def make_record(
+    campaign_name: str,
+    scenario_name: str,
+    sample: Any,
+    outcome: dict[str, Any],
+) -> dict[str, Any]:
+    """Join a run's sample (parameters, redraws, scenario) with a worker's outcome."""
+    sc = sample.scenario
+    return {
+        "campaign": campaign_name,
+        "scenario": scenario_name,
+        "run": int(sample.run),
+        "controller": outcome["controller"],
+        "seed": int(sample.seed),
+        "redraws": int(sample.redraws),
+        "status": outcome["status"],
+        "error": outcome.get("error"),
+        "params": sample.params,
+        "metrics": outcome.get("metrics"),
+        "path_xy": outcome.get("path_xy"),
+        "layout": layout_of(sc),
+        "n_wheels": len(sc["robot"]["wheel_angles_deg"]) if sc else None,
+        "dt": sc["dt"] if sc else None,
+        "worker": outcome.get("worker"),
+        "elapsed_s": outcome.get("elapsed_s"),
+        "cpu_s": outcome.get("cpu_s"),
+        "error_detail": outcome.get("error_detail"),
+    }
+
+
+def _scalar(v: Any) -> bool:
+    return v is None or isinstance(v, str | int | float | bool)
+
+
+def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    if _scalar(value):
+        out[prefix] = value
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _flatten(f"{prefix}[{i}]", v, out)
+    elif isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}", v, out)
+    else:
+        out[prefix] = json.dumps(value, default=str)
+
+
+def record_to_row(rec: dict[str, Any]) -> dict[str, Any]:
+    """One flat table row from a journal record (see the module docstring for the columns)."""
+    row: dict[str, Any] = {k: rec.get(k) for k in KEY_COLUMNS}
+    row["scenario"] = rec.get("scenario")
+    row["campaign"] = rec.get("campaign")
+    for path, value in (rec.get("params") or {}).items():
+        _flatten(f"param.{path}", value, row)
+    m = rec.get("metrics") or {}
+    for k, v in m.items():
+        if k in ("seed", "controller", "status", "scenario"):
+            continue
+        if k == "faults" and isinstance(v, list):
+            row["n_faults"] = len(v)
+            first = v[0] if v else {}
+            row["fault_wheel"] = first.get("wheel")
+            row["fault_time_s"] = first.get("time_s")
+            row["fault_kind"] = first.get("kind")
+            row["faults_json"] = json.dumps(v)
+        elif isinstance(v, dict):
+            for k2, v2 in v.items():
+                row[f"{k}_{k2}"] = v2 if _scalar(v2) else json.dumps(v2)
+        elif isinstance(v, list):
+            row[f"{k}_json"] = json.dumps(v)
+        else:
+            row[k] = v
+    row["n_wheels"] = rec.get("n_wheels")
+    row["dt"] = rec.get("dt")
+    row["worker"] = rec.get("worker")
+    row["elapsed_s"] = rec.get("elapsed_s")
+    row["cpu_s"] = rec.get("cpu_s")
+    row["params_json"] = json.dumps(rec.get("params") or {})
+    row["metrics_json"] = json.dumps(m) if rec.get("metrics") is not None else None
+    row["path_xy"] = json.dumps(rec["path_xy"]) if rec.get("path_xy") is not None else None
+    row["layout_json"] = json.dumps(rec["layout"]) if rec.get("layout") is not None else None
+    row["error_detail"] = rec.get("error_detail")
+    return row
+
+
+def latest_records(
+    records: Iterable[dict[str, Any]], runs: int | None = None
+) -> list[dict[str, Any]]:
+    """The last record of every (run, controller), optionally only runs ``< runs``."""
+    last: dict[tuple[int, str], dict[str, Any]] = {}
+    for r in records:
+        if runs is not None and r["run"] >= runs:
+            continue
+        last[(r["run"], r["controller"])] = r
+    return list(last.values())
+
+
+def records_to_frame(
+    records: Sequence[dict[str, Any]], controllers: Sequence[str] | None = None
+) -> pd.DataFrame:
+    """The results table: one row per record, sorted by run then controller order."""
+    rows = [record_to_row(r) for r in records]
+    df = pd.DataFrame(rows)
+    if df.empty:
+        return pd.DataFrame(columns=[*KEY_COLUMNS, "scenario"])
+    order = list(controllers) if controllers else sorted(df["controller"].unique())
+    rank = {c: i for i, c in enumerate(order)}
+    df["_c"] = df["controller"].map(lambda c: rank.get(c, len(rank)))
+    df = df.sort_values(["run", "_c", "controller"], kind="stable").drop(columns="_c")
+    df = df.reset_index(drop=True)
+    front = [c for c in (*KEY_COLUMNS, "scenario", "campaign") if c in df.columns]
+    params = [c for c in df.columns if c.startswith("param.")]
+    tail = [
+        c for c in ("n_wheels", "dt", "worker", "elapsed_s", "cpu_s", "params_json", "metrics_json",
+                    "path_xy", "layout_json", "error_detail") if c in df.columns
+    ]
+    rest = [c for c in df.columns if c not in front and c not in params and c not in tail]
+    return _arrow_safe(df[front + params + rest + tail])
+
+
+def _arrow_safe(df: pd.DataFrame) -> pd.DataFrame:
+    """Columns holding mixed Python types are stored as JSON text (Parquet needs one type)."""
+    for c in df.columns:
+        if df[c].dtype != object:
+            continue
+        kinds = {type(v) for v in df[c] if v is not None and not _nan(v)}
+        if len(kinds) > 1 and not kinds <= {int, float}:
+            df[c] = [None if v is None or _nan(v) else json.dumps(v) for v in df[c]]
+    return df
+
+
+def _nan(v: Any) -> bool:
+    return isinstance(v, float) and math.isnan(v)
+
+
+def write_tables(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
+    """Write ``results.parquet`` and ``results.csv`` atomically (temporary file + rename)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, writer in (
+        (RESULTS_PARQUET, lambda p: df.to_parquet(p, index=False, engine="pyarrow")),
+        (RESULTS_CSV, lambda p: df.to_csv(p, index=False)),
+    ):
+        final = out / name
+        tmp = out / f".{name}.tmp"
+        writer(tmp)
+        os.replace(tmp, final)
+        paths.append(final)
+    return paths
+
+
+def read_results(path: str | Path) -> pd.DataFrame:
+    """The results table of a campaign directory (or a results.parquet / .csv file)."""
+    p = Path(path)
+    if p.is_dir():
+        for name in (RESULTS_PARQUET, RESULTS_CSV):
+            if (p / name).is_file():
+                return read_results(p / name)
+        if (p / JOURNAL).is_file():
+            recs = latest_records(Journal(p / JOURNAL).load())
+            return records_to_frame(recs)
+        raise ValueError(
+            f"{str(p)!r} holds no results ({RESULTS_PARQUET}, {RESULTS_CSV} or {JOURNAL})"
+        )
+    if not p.is_file():
+        raise ValueError(f"results file {str(p)!r} does not exist")
+    if p.suffix == ".parquet":
+        return pd.read_parquet(p, engine="pyarrow")
+    if p.suffix == ".csv":
+        return pd.read_csv(p)
+    if p.suffix == ".jsonl":
+        return records_to_frame(latest_records(Journal(p).load()))
+    raise ValueError(f"results file {str(p)!r}: expected .parquet, .csv or .jsonl")
+
+
+def row_metrics(df: pd.DataFrame, run: int, controller: str) -> dict[str, Any] | None:
+    """The exact ``metrics.json`` a campaign recorded for (run, controller), or ``None``."""
+    sel = df[(df["run"] == run) & (df["controller"] == controller)]
+    if sel.empty:
+        return None
+    text = sel.iloc[0]["metrics_json"]
+    if not isinstance(text, str):
+        return None
+    return json.loads(text)
+
+
+def _drop(d: dict[str, Any], dotted: Sequence[str]) -> dict[str, Any]:
+    out = json.loads(json.dumps(d))
+    for key in dotted:
+        node = out
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.get(p) if isinstance(node, dict) else None
+            if node is None:
+                break
+        if isinstance(node, dict):
+            node.pop(parts[-1], None)
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    if _nan(a) and _nan(b):
+        return True
+    return a == b
+
+
+def compare_metrics(
+    a: dict[str, Any], b: dict[str, Any], ignore: Sequence[str] = MEASURED_METRICS
+) -> list[str]:
+    """Differences between two ``metrics.json`` dicts, leaving out the measured ``ignore`` keys.
+
+    Returns an empty list when they are identical (NaN equals NaN).
+    """
+    fa: dict[str, Any] = {}
+    fb: dict[str, Any] = {}
+    _flatten("", _drop(a, ignore), fa)
+    _flatten("", _drop(b, ignore), fb)
+    diffs = []
+    for k in sorted(set(fa) | set(fb)):
+        name = k.lstrip(".")
+        if k not in fa or k not in fb:
+            diffs.append(f"{name}: only in {'first' if k in fa else 'second'}")
+        elif not _same(fa[k], fb[k]):
+            diffs.append(f"{name}: {fa[k]!r} != {fb[k]!r}")
+    return diffs
+
+
+def compare_results(
+    a: pd.DataFrame, b: pd.DataFrame, ignore: Sequence[str] = MEASURED_COLUMNS
+) -> list[str]:
+    """Differences between two results tables, leaving out measured columns.
+
+    ``metrics_json`` is compared with :func:`compare_metrics` (so its timings are left out too).
+    Returns an empty list when the tables hold the same rows and values.
+    """
+    diffs: list[str] = []
+    ca = [c for c in a.columns if c not in ignore]
+    cb = [c for c in b.columns if c not in ignore]
+    if set(ca) != set(cb):
+        diffs.append(f"columns differ: {sorted(set(ca) ^ set(cb))}")
+    if len(a) != len(b):
+        diffs.append(f"row counts differ: {len(a)} != {len(b)}")
+        return diffs
+    ka = list(zip(a["run"], a["controller"], strict=True))
+    kb = list(zip(b["run"], b["controller"], strict=True))
+    if ka != kb:
+        diffs.append("rows are not the same (run, controller) pairs in the same order")
+        return diffs
+    for c in sorted(set(ca) & set(cb)):
+        for i, (x, y) in enumerate(zip(a[c], b[c], strict=True)):
+            if c == "metrics_json" and isinstance(x, str) and isinstance(y, str):
+                d = compare_metrics(json.loads(x), json.loads(y))
+                if d:
+                    diffs.append(f"row {i} ({ka[i]}): metrics_json: {d[:3]}")
+                continue
+            if _missing(x) and _missing(y):
+                continue
+            if not _same(x, y):
+                diffs.append(f"row {i} ({ka[i]}): {c}: {x!r} != {y!r}")
+    return diffs
+
+
+def _missing(v: Any) -> bool:
+    return v is None or _nan(v) or v is pd.NA
