@@ -68,6 +68,24 @@ some wheel, were it locked, would not show now.
 **After the first fault** the bank is re-based on the decided model (wheel ``j`` at its estimate)
 and watches every other wheel; a second failed wheel leaves fewer than two driven wheels for three
 degrees of freedom and is reported as ``uncontrollable`` so that the controller stops the robot.
+
+**A free-spinning wheel** (motor dead, no brake) is not in the paper's model, which knows only
+wheels held at a speed. Nothing holds it: the base's momentum sets its speed - it coasts after
+the onset (so it shows only when the commands change or the coasting decays) and is dragged along
+when the driven wheels accelerate. The ``wheel j failed`` hypothesis does isolate it, but its
+slowly walking offset cannot follow that speed afterwards, and a second-fault hypothesis (one
+more wheel parameter to fit) then takes the lag for a second failure: every free-wheel mission
+of the MuJoCo plant was stopped as uncontrollable. So once a fault is latched, one more filter of
+the bank (not among the hypotheses: their probabilities are unchanged) models ``wheel j
+free-spinning``: ``g = 0`` and an offset that walks with ``free_walk_std``, restarted at the
+decided filter's speed of wheel ``j`` while dormant. A CUSUM of its log-likelihood against the
+decided filter's, on the same footing as the decision (freeze, ``decision_log_odds``,
+``confirm_samples``), decides that the wheel spins freely; the decided filter then takes that
+model over, its label becomes ``wheel j free-spinning`` and the kind ``free``. A locked wheel keeps
+its tight model - the free one explains it as well but with a wider prediction, so its CUSUM
+stays at 0 - and a partial one keeps its ``gamma``, which a fast offset would absorb; a stuck
+wheel is now and then taken for a free one, which only widens its speed's error bar
+(``benchmarks/mujoco_missions.py``, ``benchmarks/fdi.py``).
 """
 
 from __future__ import annotations
@@ -108,7 +126,8 @@ class FaultDecision:
     wheel : int
         Failed wheel, 1-based.
     kind : str
-        ``locked``, ``stuck`` or ``partial`` (from the estimated parameters at decision time).
+        ``locked``, ``stuck`` or ``partial`` (from the estimated parameters at decision time; a
+        free-spinning wheel is recognised later, see :attr:`DetectorOutput.kind`).
     gamma, offset : (n,) arrays
         Fault vectors the controller should use from then on (estimate at decision time).
     probability : float
@@ -175,7 +194,8 @@ class DetectorOutput:
     frozen : (H,) bool
         Hypotheses whose probability was frozen at this step.
     kind : str or None
-        Current classification of the decided fault (None while healthy).
+        Current classification of the decided fault: ``locked``, ``stuck``, ``partial``, or
+        ``free`` once the wheel was found free-spinning (None while healthy).
     """
 
     t: float
@@ -286,6 +306,14 @@ class FaultDetector:
              s.offset_walk_std**2 * self.dt if s.estimate_offset else 0.0]
         )
         self._estimating = bool(s.estimate_gamma or s.estimate_offset)
+        # one more filter (after the hypotheses) tests a free-spinning decided wheel
+        self._watch_free = bool(s.watch_free_wheel and s.estimate_offset)
+        self._F = self.H
+        self._B = self.H + 1 if self._watch_free else self.H
+        self._free_q = s.free_walk_std**2 * self.dt
+        # its restart covariance: gamma pinned at 0, offset prior
+        self._P0_free = np.zeros((NX, NX))
+        self._P0_free[4, 4] = s.offset_prior_std**2
         lvl = s.fault_level(self.H)
         self._log_level = math.log(lvl) if lvl > 0 else -math.inf
         self._log_restart = self._log_level + s.restart_margin() + 1e-9
@@ -295,7 +323,7 @@ class FaultDetector:
             else -math.inf
         )
         self._init_level = lvl if lvl > 0 else 1e-6
-        self._compiled = bank_function(params, self.H)
+        self._compiled = bank_function(params, self._B)
         self._in, self._out, self._eval = self._compiled.bind()
         self._qw0 = self.wheel_std**2
         self._rel = s.speed_error_rel
@@ -364,7 +392,7 @@ class FaultDetector:
                 raise ValueError(f"P0 must be a finite 3x3 matrix, got shape {Pq.shape}")
             if not np.allclose(Pq, Pq.T) or np.min(np.linalg.eigvalsh(Pq)) < 0:
                 raise ValueError("P0 must be symmetric positive semi-definite")
-        n, H = self.n, self.H
+        n, H, B = self.n, self.H, self._B
         self._k = 0
         self._t = 0.0
         self._skipped = 0
@@ -375,14 +403,19 @@ class FaultDetector:
         self._first_wheel = 0
         self._count = 0
         self._cand = -1
-        # base fault vectors of every hypothesis and the one-hot estimated wheel
-        self._G = np.ones((H, n))
-        self._O = np.zeros((H, n))
-        self._sel = np.zeros((H, n))
+        self._free_test = False  # the extra filter tests "the decided wheel spins freely"
+        self._free = False  # ... and found it
+        self._free_cusum = 0.0
+        self._free_count = 0
+        # base fault vectors of every filter and the one-hot estimated wheel (the free-spinning
+        # filter, slot B - 1 when watched, is idle - a healthy model - until a decision)
+        self._G = np.ones((B, n))
+        self._O = np.zeros((B, n))
+        self._sel = np.zeros((B, n))
         for j in range(1, H):
             self._sel[j, j - 1] = 1.0
-        self._Gnom = np.ones((H, n))
-        self._Onom = np.zeros((H, n))
+        self._Gnom = np.ones((B, n))
+        self._Onom = np.zeros((B, n))
         for j in range(1, H):
             self._Gnom[j, j - 1] = 0.0
         word = "failed" if self._estimating else "locked"
@@ -390,17 +423,17 @@ class FaultDetector:
         self._in["G"][:] = self._G
         self._in["O"][:] = self._O
         self._in["Sel"][:] = self._sel
-        qth = np.zeros((H, 2))
-        qth[1:] = self._theta_q
+        qth = np.zeros((B, 2))
+        qth[1:H] = self._theta_q
         self._in["qth"][:] = qth
         self._in["ref"][0] = 0.0
         self._in["ref"][0, 0] = 1.0
         X = self._in["X"]
-        # (H, 5, 5) view of the packed covariances (column-major, symmetric)
-        P = self._P = self._in["P"].reshape(H, NX, NX)
+        # (B, 5, 5) view of the packed covariances (column-major, symmetric)
+        P = self._P = self._in["P"].reshape(B, NX, NX)
         self._P0_theta = np.zeros((NX, NX))
         self._P0_theta[3:, 3:] = np.diag(self._theta_var)
-        self._has_theta = [bool(self._sel[h].any()) for h in range(H)]
+        self._has_theta = [bool(self._sel[h].any()) for h in range(B)]
         X[:, :3] = q
         X[:, 3:] = 0.0
         P[:] = 0.0
@@ -440,7 +473,7 @@ class FaultDetector:
         """
         w = check_vector("omega_cmd", omega_cmd, self.n)
         zv = measurement_ok(z)
-        H, ref = self.H, self._ref
+        H, ref, F = self.H, self._ref, self._F
         inp = self._in
         X = inp["X"]
         P = self._P
@@ -452,6 +485,14 @@ class FaultDetector:
                 P[h] = self._P0_theta if self._has_theta[h] else 0.0
                 P[h, :3, :3] = P[ref, :3, :3]
                 X[h, 3:] = 0.0
+        if self._free_test and self._free_cusum <= 0.0:
+            # dormant free-spinning test: restart at the decided filter's speed of the wheel
+            jf = self._first_wheel - 1
+            X[F, :3] = X[ref, :3]
+            X[F, 3] = 0.0
+            X[F, 4] = X[ref, 3] * w[jf] + X[ref, 4]
+            P[F] = self._P0_free
+            P[F, :3, :3] = P[ref, :3, :3]
         if self._phase == 1:
             # second-fault hypotheses model the first wheel at its current estimate
             j = self._first_wheel - 1
@@ -467,9 +508,10 @@ class FaultDetector:
         inp["z"][0] = zv if zv is not None else X[ref, :3]
         self._eval()
         out = self._out
-        ll = out["LL"][:, 0].copy()
-        sep = out["SEP"][:, 0].copy()
-        lsep = out["LSEP"][:, 0].copy()
+        ll_all = out["LL"][:, 0].copy()
+        sep_all = out["SEP"][:, 0].copy()
+        ll, sep = ll_all[:H], sep_all[:H]
+        lsep = out["LSEP"][:H, 0].copy()
         used = zv is not None
         kl_min = self.settings.freeze_kl
         blind = lsep < kl_min
@@ -484,6 +526,9 @@ class FaultDetector:
                 frozen = sep < kl_min
             frozen[ref] = False
             self._update_probabilities(ll.tolist(), frozen.tolist())
+            at_rest = bool(np.count_nonzero(blind) == H - 1)
+            if self._free_test and not at_rest and sep_all[F] >= kl_min:
+                self._free_cusum = max(0.0, self._free_cusum + ll_all[F] - ll_all[ref])
         else:
             self._skipped += 1
             X[:] = out["Xp"]
@@ -494,17 +539,21 @@ class FaultDetector:
         if self._history is not None:
             self._history.append(self._t, w, q_prev, used)
         new = self._decide() if used else False
+        if used and self._free_test:
+            # after the decision: a second fault ends the test (the lag it causes is not a
+            # free-spinning first wheel)
+            self._test_free()
         self._refresh_estimates()
         self._status = self._status_now(blind)
         if used:
             self._last = self._make_output(
-                updated=True, new=new, ll=ll, nis=out["NIS"][:, 0].copy(), sep=sep, lsep=lsep,
-                E=out["E"].copy(), S=out["S"].reshape(H, 3, 3).copy(), frozen=frozen,
+                updated=True, new=new, ll=ll, nis=out["NIS"][:H, 0].copy(), sep=sep, lsep=lsep,
+                E=out["E"][:H].copy(), S=out["S"][:H].reshape(H, 3, 3).copy(), frozen=frozen,
             )
         else:
             self._last = self._make_output(
                 updated=False, new=new, ll=np.zeros(H), nis=np.zeros(H), sep=sep, lsep=lsep,
-                E=np.zeros((H, 3)), S=out["S"].reshape(H, 3, 3).copy(), frozen=frozen,
+                E=np.zeros((H, 3)), S=out["S"][:H].reshape(H, 3, 3).copy(), frozen=frozen,
             )
         return self._last
 
@@ -585,11 +634,44 @@ class FaultDetector:
             lvl = self._init_level
             self._lp = [math.log(lvl)] * H
             self._lp[slot] = math.log(1.0 - (H - 1) * lvl)
+            if self._watch_free:
+                # the extra filter: wheel j free-spinning (gamma pinned at 0, fast offset)
+                F = self._F
+                self._free_test = True
+                self._free_cusum = 0.0
+                self._free_count = 0
+                self._sel[F] = 0.0
+                self._sel[F, j] = 1.0
+                self._in["Sel"][F] = self._sel[F]
+                self._in["G"][F] = 1.0
+                self._in["G"][F, j] = 0.0
+                self._in["O"][F] = 0.0
+                self._in["qth"][F] = (0.0, self._free_q)
+                self._has_theta[F] = True
         else:
             # the first wheel's model stays at its estimate of this moment
             self._phase = 2
             j0 = self._first_wheel - 1
             self._first_hat = (float(gamma[j0]), float(offset[j0]))
+            self._free_test = False
+
+    def _test_free(self) -> None:
+        """Decide whether the decided wheel spins freely (CUSUM against the decided filter)."""
+        if self._free_cusum >= self.decision_log_odds:
+            self._free_count += 1
+        else:
+            self._free_count = 0
+        if self._free_count < self.settings.confirm_samples:
+            return
+        # the decided filter takes the free-spinning model over
+        ref, F = self._ref, self._F
+        X, P = self._in["X"], self._P
+        X[ref] = X[F]
+        P[ref] = P[F]
+        self._in["qth"][ref] = (0.0, self._free_q)
+        self._labels[ref] = f"wheel {ref} free-spinning"
+        self._free = True
+        self._free_test = False
 
     def _classify(self, slot: int) -> tuple[float, float, str]:
         """Estimated ``(gamma, offset)`` of a hypothesis' wheel, constrained, snapped, named.
@@ -619,7 +701,9 @@ class FaultDetector:
         oc = min(max(o, -vmax), vmax)
         if abs(oc) - k * math.sqrt(poo) < s.offset_snap:
             oc = 0.0
-        if gc == 0.0:
+        if self._free and slot == self._first_wheel:
+            kind = "free"
+        elif gc == 0.0:
             kind = "locked" if oc == 0.0 else "stuck"
         else:
             kind = "partial"
@@ -690,7 +774,7 @@ class FaultDetector:
         """State ``[x, y, phi, gamma, offset]`` (5,) and covariance (5, 5) of one hypothesis."""
         if not 0 <= slot < self.H:
             raise ValueError(f"slot must be in 0..{self.H - 1}, got {slot}")
-        P = self._in["P"].reshape(self.H, NX, NX)[slot]
+        P = self._in["P"].reshape(self._B, NX, NX)[slot]
         return self._in["X"][slot].copy(), P.T.copy()
 
     def information_bound_s(

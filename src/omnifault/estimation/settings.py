@@ -77,6 +77,21 @@ class DetectorSettings(BaseModel):
         an offset that cannot be told from ``(-offset_snap, offset_snap)`` [rad/s] as 0; this
         also names the fault kind (locked, stuck or partial).
 
+    Free-spinning wheel
+    -------------------
+    watch_free_wheel : bool
+        After the first decision, test whether the decided wheel spins freely (motor dead, no
+        brake) rather than being held at a speed (locked, stuck, partial): one more filter (not a
+        hypothesis: the probabilities do not change) models it with ``g = 0`` and a fast
+        random-walk offset; when its CUSUM against the decided filter reaches the decision's
+        log-odds (for ``confirm_samples`` samples) the decided filter takes that model over, its
+        label becomes ``wheel j free-spinning`` and the kind ``free``. Needs ``estimate_offset``.
+    free_walk_std : float
+        Random-walk intensity [rad/s/sqrt(s)] of a free-spinning wheel's speed. Nothing holds
+        that speed: the base's momentum sets it (the wheel coasts after the onset and is dragged
+        along when the driven wheels accelerate, several rad/s within a second on the MuJoCo
+        plant).
+
     Bookkeeping
     -----------
     keep_history : bool
@@ -108,6 +123,8 @@ class DetectorSettings(BaseModel):
     gamma_snap: float = Field(default=0.1, ge=0, lt=1.0)
     offset_snap: float = Field(default=0.3, ge=0, description="[rad/s]")
     snap_sigmas: float = Field(default=2.0, ge=0, le=10.0)
+    watch_free_wheel: bool = True
+    free_walk_std: float = Field(default=2.0, gt=0, le=50.0, description="[rad/s/sqrt(s)]")
     keep_history: bool = True
 
     @field_validator("pose_std")

@@ -39,8 +39,12 @@ Model
   under the rollers' friction load, largest at low speed); settling into 2 % within 0.2 s from
   rest with under 6 % overshoot. A pyramidal cone is poorly conditioned for such anisotropic
   pairs (2.1 % slip, the twist still oscillating after 2 s). A physics step of 4 ms gives the
-  same figures at about 60 % of the cost of the default 2 ms (about 1 ms per 0.1 s control
-  period here, against about 0.05 ms for the kinematic plant). ``noslip_iterations`` runs
+  same steady-state slip and error at 55-60 % of the cost of the default 2 ms, but overshoots
+  more from rest (27 % against 6 % at 0.05 m/s, 10 % against 3 % spinning). At 2 ms a 0.1 s
+  control period costs about 0.6-0.75 ms here against about 0.03 ms for the kinematic plant,
+  which is as much as the rest of a closed-loop step (NMPC, detector): a mission takes about
+  2.2 times the kinematic plant's wall time, 1.7 times at 4 ms
+  (``benchmarks/mujoco_missions.py``). ``noslip_iterations`` runs
   MuJoCo's no-slip post-solver; it changed the figures by under 0.01 percentage point at about
   50 % more cost, so it is off by default. Without the armature, the first 0.1 s from rest
   slipped up to 45 mm/s (74 % overshoot at 0.05 m/s); a stiffer contact (``solref`` 0.004 s)
@@ -51,7 +55,12 @@ Faults (:class:`omnifault.model.Fault`)
 * ``locked``: the motor is off and the joint is held at its angle at the onset by an equality
   constraint (a brake); the wheel skids, so its rim speed is ~0 as in the paper's model.
 * ``free``: the motor is dead -- no actuator torque at all; the wheel turns freely against its
-  bearing damping, so it imposes nothing on the body (unlike ``locked``).
+  bearing damping, so it imposes nothing on the body (unlike ``locked``): the base's momentum
+  sets its speed. It keeps rolling after the onset, slows down over seconds and is dragged
+  along when the driven wheels accelerate (at once by 0.25-0.3 times the sum of their speed
+  changes, then further as the base turns; in closed loop on the paper's mission it spun at up
+  to 8 rad/s while commanded 0). The locked-wheel model is wrong for it; the detector's
+  free-spinning test (:mod:`omnifault.estimation.detector`) finds it and follows its speed.
 * ``partial`` with ``gamma``: the drive keeps a fraction ``gamma`` of its speed gain (reference
   ``gamma * omega_cmd``), of its servo gain ``kv`` and of its torque limit.
 * ``stuck`` with ``value``: the drive runs at ``value`` [rad/s] whatever is commanded.
