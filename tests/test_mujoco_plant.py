@@ -55,7 +55,7 @@ def test_model_builds_headless_with_oriented_omni_contacts():
     plant = MujocoPlant(P, FaultSchedule(), 0.1)
     m, d = plant.model, plant.data
     assert (m.nu, m.njnt, m.npair) == (3, 4, 3)  # 3 motors, free joint + 3 hinges, 3 pairs
-    assert plant.substeps == 50 and math.isclose(m.opt.timestep, 0.002)
+    assert plant.substeps == 40 and math.isclose(m.opt.timestep, 0.0025)
     assert d.ncon == 6  # two (nearly coincident) contacts per capsule wheel
     for k in range(d.ncon):
         c = d.contact[k]

@@ -37,14 +37,13 @@ Model
   cone that no-slip iterations, ``impratio``, the friction ratio or the solver tolerance did not
   change); error against the commanded kinematics at most 2.6 % (slip plus the servo's droop
   under the rollers' friction load, largest at low speed); settling into 2 % within 0.2 s from
-  rest with under 6 % overshoot. A pyramidal cone is poorly conditioned for such anisotropic
-  pairs (2.1 % slip, the twist still oscillating after 2 s). A physics step of 4 ms gives the
-  same steady-state slip and error at 55-60 % of the cost of the default 2 ms, but overshoots
-  more from rest (27 % against 6 % at 0.05 m/s, 10 % against 3 % spinning). At 2 ms a 0.1 s
-  control period costs about 0.6-0.75 ms here against about 0.03 ms for the kinematic plant,
-  which is as much as the rest of a closed-loop step (NMPC, detector): a mission takes about
-  2.2 times the kinematic plant's wall time, 1.7 times at 4 ms
-  (``benchmarks/mujoco_missions.py``). ``noslip_iterations`` runs
+  rest with under 6 % overshoot at a 2 ms physics step. A pyramidal cone is poorly conditioned
+  for such anisotropic pairs (2.1 % slip, the twist still oscillating after 2 s). The default
+  physics step is 2.5 ms (40 steps per 0.1 s period): the same slip, error and settling as 2 ms
+  (overshoot from rest 9 % against 6 % at 0.05 m/s, 4 % against 3 % spinning) at about 75 % of
+  its cost, about 0.55 ms per 0.1 s control period here against 0.03 ms for the kinematic
+  plant. A 4 ms step is cheaper still but overshoots more (27 % at 0.05 m/s, 10 % spinning);
+  ``benchmarks/mujoco_missions.py`` measures the mission wall time. ``noslip_iterations`` runs
   MuJoCo's no-slip post-solver; it changed the figures by under 0.01 percentage point at about
   50 % more cost, so it is off by default. Without the armature, the first 0.1 s from rest
   slipped up to 45 mm/s (74 % overshoot at 0.05 m/s); a stiffer contact (``solref`` 0.004 s)
@@ -147,7 +146,7 @@ class MujocoSettings(pydantic.BaseModel):
 
     model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
 
-    timestep: _Pos = 0.002
+    timestep: _Pos = 0.0025
     chassis_mass: _Pos = 3.0
     chassis_inertia: tuple[_Pos, _Pos, _Pos] | None = None
     chassis_height: _Pos = 0.08
