@@ -18,7 +18,7 @@ Sections (fault-aware controller throughout unless said otherwise):
    noise seed from ``SeedSequence(seed).spawn``, so both plants see the same draws.
 4. **wall time** -- a 60 s mission (the paper's waypoints twice, wheel 3 locked at 10 s, 600
    control steps on every plant), kinematic and MuJoCo runs interleaved, median over repeats;
-   also MuJoCo with a 4 ms physics step (``plant.mujoco.timestep: 0.004``).
+   also MuJoCo with the former 2 ms physics step (``plant.mujoco.timestep: 0.002``).
 
 The machine's load average is recorded with the figures (timings on a shared machine).
 
@@ -400,7 +400,7 @@ def section_wall(repeats: int) -> dict[str, Any]:
     plants = {
         "kinematic": variant(base, "kinematic"),
         "mujoco": variant(base, "mujoco"),
-        "mujoco 4 ms": variant(base, "mujoco", mujoco={"timestep": 0.004}),
+        "mujoco 2 ms": variant(base, "mujoco", mujoco={"timestep": 0.002}),
     }
     for sc in plants.values():  # warm-up: solver built, caches filled
         _SIM.run(sc, controller=CONTROLLER)
@@ -421,7 +421,7 @@ def section_wall(repeats: int) -> dict[str, Any]:
         "wall_s": walls,
         "median_s": med,
         "ratio_median": med["mujoco"] / med["kinematic"],
-        "ratio_4ms_median": med["mujoco 4 ms"] / med["kinematic"],
+        "ratio_2ms_median": med["mujoco 2 ms"] / med["kinematic"],
         "target_ratio": 2.0,
         "load_before": load0,
         "load_after": load(),
@@ -432,8 +432,8 @@ def section_wall(repeats: int) -> dict[str, Any]:
         print(f"{k:<12} median {med[k]:.3f} s  ({steps[k]} steps, "
               f"{med[k] / steps[k] * 1e3:.2f} ms/step; min {min(walls[k]):.3f}, max "
               f"{max(walls[k]):.3f})")
-    print(f"ratio MuJoCo / kinematic: {out['ratio_median']:.2f} (default 2 ms physics step), "
-          f"{out['ratio_4ms_median']:.2f} (4 ms); target <= 2")
+    print(f"ratio MuJoCo / kinematic: {out['ratio_median']:.2f} (default 2.5 ms physics step), "
+          f"{out['ratio_2ms_median']:.2f} (2 ms); target <= 2")
     return out
 
 

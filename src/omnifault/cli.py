@@ -191,6 +191,25 @@ def bench_fdi(
 
 # --- sim: omnifault run / reproduce-paper / scenarios / scenario show --------------------
 
+
+@bench_app.command("mission")
+def bench_mission_cmd(
+    repeats: int = typer.Option(5, "--repeats", help="Timed runs after the first."),
+    out: Path = typer.Option(Path("benchmarks/results/mission.json"), "--out"),
+) -> None:
+    """Wall time of a 60 s mission (600 steps, detector + NMPC, no figures)."""
+    from omnifault.sim.benchmark import (
+        format_mission_benchmark,
+        run_mission_benchmark,
+        write_json,
+    )
+
+    if repeats < 1:
+        fail(f"--repeats must be >= 1, got {repeats}")
+    r = run_mission_benchmark(repeats=repeats)
+    typer.echo(format_mission_benchmark(r))
+    typer.echo(f"wrote {write_json(r, out)}")
+
 scenario_app = typer.Typer(help="Show built-in scenarios.", no_args_is_help=True)
 app.add_typer(scenario_app, name="scenario")
 
