@@ -1,0 +1,221 @@
+"""The NMPC optimal control problem, declared once as CasADi functions.
+
+Both solver back-ends evaluate these functions: the structured SQP through C code generated
+from them, the Ipopt reference through the symbolic NLP assembled from them.
+
+Stage ``k`` (``0 <= k < N``) has the augmented state ``x_k = [q_k, v_k]`` (pose and the
+previous wheel command, for the input-rate penalty) and the input ``u_k`` (wheel speeds):
+
+* dynamics ``x_{k+1} = [step_exact(q_k, u_k, dt, gamma, offset), u_k]`` (paper eq. 20);
+* residuals ``r_k`` such that ``|r_k|^2`` is the stage cost of eq. 18 plus the rate term:
+  ``sqrt(Q) (q - ref)`` with the heading error as the pair ``(sin e, 1 - cos e)`` (periodic,
+  no 2 pi jumps; ``sin^2 e + (1 - cos e)^2 = 4 sin^2(e/2)``), ``sqrt(R) u``,
+  ``sqrt(R_delta) (u - v)``;
+* obstacle functions ``c_m(x) = |p - o_m| - R_m`` (``R_m`` inflated by footprint and margin),
+  soft: ``c_m >= -s``, ``s >= 0`` with the exact L1 penalty ``slack_weight * s``.
+
+The terminal function adds ``sqrt(Q_t) (q_N - ref_N)`` and the optional terminal set
+``radius - |p_N - ref_N| >= -s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from omnifault.model import RobotParams, step_exact
+
+#: smoothing of the distance function (|p - o| is evaluated as sqrt(d^2 + EPS^2)) [m]
+DIST_EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class OCPFunctions:
+    """CasADi functions of one stage and of the terminal stage (dense outputs).
+
+    ``stage(x, u, ref, qw, gamma, offset, obs, dt, rw, rdw) -> (f, A, B, r, Jx, Ju, c, Cx)``
+    and ``terminal(x, ref, qw, obs, term) -> (r, Jx, c, Cx)``; ``obs`` is ``[ox, oy, R]`` per
+    slot (column-major 3 x M), ``term = [cx, cy, radius]``.
+    """
+
+    params: RobotParams
+    max_obstacles: int
+    stage: ca.Function
+    terminal: ca.Function
+    nx: int
+    nu: int
+    nr: int
+
+    @property
+    def n_stage_rows(self) -> int:
+        """Inequality rows per stage: lower and upper wheel bounds, obstacles."""
+        return 2 * self.nu + self.max_obstacles
+
+    @property
+    def n_terminal_rows(self) -> int:
+        return self.max_obstacles + 1
+
+
+def _tracking_residual(q: ca.SX, ref: ca.SX, qw: ca.SX) -> ca.SX:
+    e = q - ref
+    sq = ca.sqrt(qw)
+    return ca.vertcat(sq[0] * e[0], sq[1] * e[1], sq[2] * ca.sin(e[2]), sq[2] * (1 - ca.cos(e[2])))
+
+
+def _obstacle_values(p: ca.SX, obs: ca.SX, m: int) -> ca.SX:
+    out = []
+    for j in range(m):
+        dx = p[0] - obs[0, j]
+        dy = p[1] - obs[1, j]
+        out.append(ca.sqrt(dx * dx + dy * dy + DIST_EPS**2) - obs[2, j])
+    return ca.vertcat(*out) if out else ca.SX(0, 1)
+
+
+def ocp_functions(params: RobotParams, max_obstacles: int) -> OCPFunctions:
+    """Declare the stage and terminal functions for a robot geometry and obstacle slots."""
+    n = params.n_wheels
+    nx = 3 + n
+    m = int(max_obstacles)
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", n)
+    ref = ca.SX.sym("ref", 3)
+    qw = ca.SX.sym("qw", 3)
+    gamma = ca.SX.sym("gamma", n)
+    offset = ca.SX.sym("offset", n)
+    obs = ca.SX.sym("obs", 3, m)
+    dt = ca.SX.sym("dt")
+    rw = ca.SX.sym("rw")
+    rdw = ca.SX.sym("rdw")
+    term = ca.SX.sym("term", 3)
+
+    q = x[:3]
+    v = x[3:]
+    f = ca.vertcat(step_exact(params, q, u, dt, gamma, offset), u)
+    r = ca.vertcat(_tracking_residual(q, ref, qw), ca.sqrt(rw) * u, ca.sqrt(rdw) * (u - v))
+    c = _obstacle_values(q, obs, m)
+
+    def dense(e: ca.SX) -> ca.SX:
+        return ca.densify(e)
+
+    stage = ca.Function(
+        "omf_stage",
+        [x, u, ref, qw, gamma, offset, obs, dt, rw, rdw],
+        [
+            dense(f),
+            dense(ca.jacobian(f, x)),
+            dense(ca.jacobian(f, u)),
+            dense(r),
+            dense(ca.jacobian(r, x)),
+            dense(ca.jacobian(r, u)),
+            dense(c),
+            dense(ca.jacobian(c, x)) if m else ca.SX(0, nx),
+        ],
+        ["x", "u", "ref", "qw", "gamma", "offset", "obs", "dt", "rw", "rdw"],
+        ["f", "A", "B", "r", "Jx", "Ju", "c", "Cx"],
+    )
+    rT = _tracking_residual(q, ref, qw)
+    dp = q[:2] - term[:2]
+    cT = ca.vertcat(c, term[2] - ca.sqrt(ca.dot(dp, dp) + DIST_EPS**2))
+    terminal = ca.Function(
+        "omf_term",
+        [x, ref, qw, obs, term],
+        [dense(rT), dense(ca.jacobian(rT, x)), dense(cT), dense(ca.jacobian(cT, x))],
+        ["x", "ref", "qw", "obs", "term"],
+        ["r", "Jx", "c", "Cx"],
+    )
+    return OCPFunctions(
+        params=params,
+        max_obstacles=m,
+        stage=stage,
+        terminal=terminal,
+        nx=nx,
+        nu=n,
+        nr=int(r.shape[0]),
+    )
+
+
+@dataclass(frozen=True)
+class NLPLayout:
+    """Index layout of the Ipopt NLP: ``w = [X (N+1, nx), U (N, nu), S (rows)]``."""
+
+    N: int
+    nx: int
+    nu: int
+    n_rows: int
+
+    @property
+    def n_w(self) -> int:
+        return (self.N + 1) * self.nx + self.N * self.nu + self.n_rows
+
+    def split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        nX = (self.N + 1) * self.nx
+        nU = self.N * self.nu
+        X = w[:nX].reshape(self.N + 1, self.nx)
+        U = w[nX : nX + nU].reshape(self.N, self.nu)
+        return X, U, w[nX + nU :]
+
+
+def build_nlp(
+    fns: OCPFunctions, N: int
+) -> tuple[dict[str, ca.SX], NLPLayout, ca.Function, ca.Function]:
+    """Assemble the full-horizon NLP (explicit slacks) from the stage functions.
+
+    Returns the ``nlpsol`` problem dict, its layout, ``cost(w, p) -> J`` and the Gauss-Newton
+    Hessian of the Lagrangian ``hess_lag(w, p, lam_f, lam_g) -> lam_f * 2 J_r^T J_r`` (for
+    SQP solvers; ``J_r`` is the Jacobian of the least-squares residuals).
+    Parameters ``p = [x0 (nx), ref (3(N+1)), qw (3(N+1)), gamma, offset, obs (3M), dt, rw,
+    rdw, term (3), rho]``.
+    """
+    nx, nu, m = fns.nx, fns.nu, fns.max_obstacles
+    n_soft = N * m + 1  # soft rows: obstacles at x_1..x_N, then the terminal set
+    X = ca.SX.sym("X", nx, N + 1)
+    U = ca.SX.sym("U", nu, N)
+    S = ca.SX.sym("S", n_soft)
+    x0 = ca.SX.sym("x0", nx)
+    ref = ca.SX.sym("ref", 3, N + 1)
+    qw = ca.SX.sym("qw", 3, N + 1)
+    gamma = ca.SX.sym("gamma", nu)
+    offset = ca.SX.sym("offset", nu)
+    obs = ca.SX.sym("obs", 3, m)
+    dt = ca.SX.sym("dt")
+    rw = ca.SX.sym("rw")
+    rdw = ca.SX.sym("rdw")
+    term = ca.SX.sym("term", 3)
+    rho = ca.SX.sym("rho")
+    J: ca.SX = ca.SX(0)
+    residuals = []
+    g = [X[:, 0] - x0]
+    soft = []
+    for k in range(N):
+        out = fns.stage(X[:, k], U[:, k], ref[:, k], qw[:, k], gamma, offset, obs, dt, rw, rdw)
+        f, r, c = out[0], out[3], out[6]
+        J += ca.dot(r, r)
+        residuals.append(r)
+        g.append(f - X[:, k + 1])
+        if k >= 1 and m:
+            soft.append(c)
+    outT = fns.terminal(X[:, N], ref[:, N], qw[:, N], obs, term)
+    J += ca.dot(outT[0], outT[0])
+    residuals.append(outT[0])
+    soft.append(outT[2])
+    c_all = ca.vertcat(*soft)  # x_1..x_{N-1} obstacle rows, terminal obstacles, terminal set
+    J_total = J + rho * ca.sum1(S)
+    g.append(c_all + S)
+    w = ca.vertcat(ca.vec(X), ca.vec(U), S)
+    p = ca.vertcat(x0, ca.vec(ref), ca.vec(qw), gamma, offset, ca.vec(obs), dt, rw, rdw, term, rho)
+    nlp = {"x": w, "p": p, "f": J_total, "g": ca.vertcat(*g)}
+    cost = ca.Function("omf_nlp_cost", [w, p], [J_total])
+    lay = NLPLayout(N=N, nx=nx, nu=nu, n_rows=n_soft)
+    Jr = ca.jacobian(ca.vertcat(*residuals), w)
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", nlp["g"].shape[0])
+    hess = ca.Function(
+        "omf_nlp_gn_hess",
+        [w, p, lam_f, lam_g],
+        [2.0 * lam_f * ca.mtimes(Jr.T, Jr)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["triu_hess_gamma_x_x"],
+    )
+    return nlp, lay, cost, hess
