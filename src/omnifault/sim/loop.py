@@ -17,7 +17,7 @@ import numpy as np
 from omnifault.config import Scenario, ScenarioError, load_scenario, scenario_from_dict
 from omnifault.control import NMPC, NMPCSettings, WaypointReference
 from omnifault.estimation import DetectorSettings, FaultDetector
-from omnifault.model import FaultSchedule, RobotParams, fault_vectors, min_clearance
+from omnifault.model import FaultKind, FaultSchedule, RobotParams, fault_vectors, min_clearance
 from omnifault.model.obstacles import clearance as clearance_to
 from omnifault.sim.metrics import distance_to_polyline, rms, solver_summary
 from omnifault.sim.plant import KinematicPlant, Plant, PoseSensor
@@ -269,9 +269,11 @@ class Simulator:
         bound = None
         if onset is not None:
             f0 = schedule.faults[0]
-            g0, o0 = fault_vectors([f0], len(sc.robot.wheel_angles_deg))
-            b = detector.information_bound_s(f0.wheel, onset, gamma=g0, offset=o0)
-            bound = None if b is None or not math.isfinite(b) else float(b)
+            if f0.kind is not FaultKind.FREE:
+                # a free-spinning wheel has no kinematic model to bound against
+                g0, o0 = fault_vectors([f0], len(sc.robot.wheel_angles_deg))
+                b = detector.information_bound_s(f0.wheel, onset, gamma=g0, offset=o0)
+                bound = None if b is None or not math.isfinite(b) else float(b)
         detection = {
             "detected": detected,
             "wheel": true_first[0].wheel if detected else (first.wheel if first else None),
