@@ -1,4 +1,4 @@
-# omnifault: `make run` runs the main job, `make test` runs ruff and the test suite.
+# omnifault: `make run` runs the main job, `make test` runs ruff, mypy and the test suite.
 # Both create .venv when it is missing and install the package with its pinned dependencies.
 PYTHON ?= python3
 VENV := .venv
@@ -23,6 +23,7 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/mypy src/omnifault
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
 lint: $(STAMP)
@@ -32,6 +33,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/nmpc.py
 	$(BIN)/python benchmarks/fdi.py
+	$(BIN)/python benchmarks/mission.py
+	$(BIN)/python benchmarks/campaign.py
+	$(BIN)/python benchmarks/mujoco_validation.py
+	$(BIN)/python benchmarks/mujoco_missions.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

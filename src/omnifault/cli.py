@@ -298,8 +298,11 @@ def run_cmd(
     for c in ctrls:
         with Progress(transient=True) as bar:
             task = bar.add_task(f"{sc.name} [{c}]", total=None)
-            res = sim.run(sc, controller=c,
-                          progress=lambda k, total, t=task: bar.update(t, completed=k, total=total))
+
+            def advance(k: int, total: int, t: Any = task, b: Any = bar) -> None:
+                b.update(t, completed=k, total=total)
+
+            res = sim.run(sc, controller=c, progress=advance)
         rows.append(res.metrics)
         if out is not None:
             target = out / c if len(ctrls) > 1 else out
@@ -506,7 +509,7 @@ def validate_mujoco_cmd(
         fail(f"validate-mujoco needs the 'mujoco' extra (pip install omnifault[mujoco]): {err}")
     given = {"timestep": timestep, "noslip_iterations": noslip, "cone": cone}
     try:
-        settings = MujocoSettings(**{k: v for k, v in given.items() if v is not None})
+        settings = MujocoSettings.model_validate({k: v for k, v in given.items() if v is not None})
     except pydantic.ValidationError as err:
         e = err.errors()[0]
         fail(f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']} (got {e.get('input')!r})")

@@ -120,7 +120,7 @@ class MismatchConfig(_Strict):
 class PlantConfig(_Strict):
     type: Literal["kinematic", "mujoco"] = "kinematic"
     motor_tau: float = Field(0.0, ge=0, description="first-order motor lag [s]")
-    mismatch: MismatchConfig = Field(default_factory=MismatchConfig)
+    mismatch: MismatchConfig = Field(default_factory=lambda: MismatchConfig())
     mujoco: dict[str, Any] = Field(
         default_factory=dict, description="omnifault.sim.mujoco_plant.MujocoSettings"
     )
@@ -129,7 +129,7 @@ class PlantConfig(_Strict):
 class Scenario(_Strict):
     name: str = Field(min_length=1)
     description: str = ""
-    robot: RobotConfig = Field(default_factory=RobotConfig)
+    robot: RobotConfig = Field(default_factory=lambda: RobotConfig())
     dt: float = Field(0.1, gt=0, le=1.0, description="control and sensing period [s]")
     duration: float = Field(60.0, gt=0, description="[s]; ends early at the last waypoint")
     start: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -137,10 +137,10 @@ class Scenario(_Strict):
     waypoint_tolerance: float = Field(0.10, gt=0)
     obstacles: list[ObstacleConfig] = Field(default_factory=list)
     faults: list[FaultConfig] = Field(default_factory=list)
-    noise: NoiseConfig = Field(default_factory=NoiseConfig)
-    controller: NMPCSettings = Field(default_factory=NMPCSettings)
-    estimator: DetectorSettings = Field(default_factory=DetectorSettings)
-    plant: PlantConfig = Field(default_factory=PlantConfig)
+    noise: NoiseConfig = Field(default_factory=lambda: NoiseConfig())
+    controller: NMPCSettings = Field(default_factory=lambda: NMPCSettings())
+    estimator: DetectorSettings = Field(default_factory=lambda: DetectorSettings())
+    plant: PlantConfig = Field(default_factory=lambda: PlantConfig())
 
     @field_validator("plant", mode="before")
     @classmethod

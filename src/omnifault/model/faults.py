@@ -93,11 +93,11 @@ class Fault:
 
     @property
     def effectiveness(self) -> float:
-        return float(self.gamma) if self.kind is FaultKind.PARTIAL else 0.0
+        return float(self.gamma) if self.gamma is not None else 0.0
 
     @property
     def offset(self) -> float:
-        return float(self.value) if self.kind is FaultKind.STUCK else 0.0
+        return float(self.value) if self.value is not None else 0.0
 
 
 def fault_vectors(faults: Iterable[Fault], n_wheels: int) -> tuple[FloatArray, FloatArray]:

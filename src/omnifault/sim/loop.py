@@ -278,7 +278,7 @@ class Simulator:
             "detected": detected,
             "wheel": true_first[0].wheel if detected else (first.wheel if first else None),
             "time_s": det_time,
-            "delay_s": (det_time - onset) if detected and onset is not None else None,
+            "delay_s": (det_time - onset) if det_time is not None and onset is not None else None,
             "bound_s": bound,
             "false_alarms": int(false_alarms),
         }
