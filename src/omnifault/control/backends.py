@@ -18,25 +18,6 @@ from omnifault.control.problem import OCPFunctions, build_nlp
 from omnifault.control.settings import NMPCSettings
 
 
-class _Buffers:
-    def _alloc(self, fns: OCPFunctions, N: int) -> None:
-        nx, nu, m = fns.nx, fns.nu, fns.max_obstacles
-        self.N, self.nx, self.nu, self.M = N, nx, nu, m
-        self.x0 = np.zeros(nx)
-        self.ref = np.zeros((N + 1, 3))
-        self.qw = np.zeros((N + 1, 3))
-        self.gamma = np.ones(nu)
-        self.offset = np.zeros(nu)
-        self.obs = np.zeros((max(m, 1), 3))
-        self.obs_on = np.zeros(max(m, 1), dtype=np.int32)
-        self.fixed = np.zeros(nu, dtype=np.int32)
-        self.term = np.zeros(3)
-        self.X = np.zeros((N + 1, nx))
-        self.U = np.zeros((N, nu))
-        self.info = np.zeros(nat.INF_LEN)
-        self.warm = False
-
-
 class SqpBackend:
     """The compiled structured SQP (see ``csrc/omf_sqp.c``)."""
 
@@ -151,7 +132,7 @@ class SqpBackend:
         )
 
 
-class IpoptBackend(_Buffers):
+class IpoptBackend(nat.SolverBuffers):
     """The same problem as a full NLP (explicit slacks) solved by a CasADi ``nlpsol`` plugin,
     warm-started from the shifted previous primal and dual solution.
 
@@ -170,6 +151,7 @@ class IpoptBackend(_Buffers):
     ) -> None:
         N = settings.horizon
         self._alloc(fns, N)
+        self.warm = False
         self.fns = fns
         self.settings = settings
         nlp, self.layout, self.cost_fn, hess = build_nlp(fns, N)

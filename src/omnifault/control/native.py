@@ -188,23 +188,12 @@ def load_library(path: Path) -> ctypes.CDLL:
     return _LIBS[key]
 
 
-class NativeSQP:
-    """Persistent buffers around ``omf_solve`` for one horizon (no allocation per step).
+class SolverBuffers:
+    """The parameter and solution buffers every NMPC back-end shares (allocated once)."""
 
-    Inputs are copied into the buffers by the caller (attributes below), then
-    :meth:`solve` runs the compiled SQP in place on ``X``, ``U``, ``lam``, ``pi``.
-    """
-
-    def __init__(self, fns: OCPFunctions, N: int, lib: ctypes.CDLL) -> None:
-        self.lib = lib
+    def _alloc(self, fns: OCPFunctions, N: int) -> None:
         nx, nu, m = fns.nx, fns.nu, fns.max_obstacles
         self.N, self.nx, self.nu, self.M = N, nx, nu, m
-        nd, ni = ctypes.c_longlong(), ctypes.c_longlong()
-        if lib.omf_work_size(N, nu, m, ctypes.byref(nd), ctypes.byref(ni)) != 0:
-            raise ValueError(f"invalid dimensions N={N}, n_wheels={nu}, max_obstacles={m}")
-        self.n_rows = N * fns.n_stage_rows + fns.n_terminal_rows
-        self.iopt = np.zeros(IO_LEN, dtype=np.int32)
-        self.dopt = np.zeros(DO_LEN)
         self.x0 = np.zeros(nx)
         self.ref = np.zeros((N + 1, 3))
         self.qw = np.zeros((N + 1, 3))
@@ -216,11 +205,30 @@ class NativeSQP:
         self.term = np.zeros(3)
         self.X = np.zeros((N + 1, nx))
         self.U = np.zeros((N, nu))
+        self.info = np.zeros(INF_LEN)
+
+
+class NativeSQP(SolverBuffers):
+    """Persistent buffers around ``omf_solve`` for one horizon (no allocation per step).
+
+    Inputs are copied into the buffers by the caller (attributes below), then
+    :meth:`solve` runs the compiled SQP in place on ``X``, ``U``, ``lam``, ``pi``.
+    """
+
+    def __init__(self, fns: OCPFunctions, N: int, lib: ctypes.CDLL) -> None:
+        self.lib = lib
+        self._alloc(fns, N)
+        nx, nu, m = self.nx, self.nu, self.M
+        nd, ni = ctypes.c_longlong(), ctypes.c_longlong()
+        if lib.omf_work_size(N, nu, m, ctypes.byref(nd), ctypes.byref(ni)) != 0:
+            raise ValueError(f"invalid dimensions N={N}, n_wheels={nu}, max_obstacles={m}")
+        self.n_rows = N * fns.n_stage_rows + fns.n_terminal_rows
+        self.iopt = np.zeros(IO_LEN, dtype=np.int32)
+        self.dopt = np.zeros(DO_LEN)
         self.lam = np.zeros(self.n_rows)
         self.pi = np.zeros((N + 1, nx))
         self.work = np.zeros(int(nd.value))
         self.iwork = np.zeros(int(ni.value), dtype=np.int32)
-        self.info = np.zeros(INF_LEN)
         self.iopt[IO_N], self.iopt[IO_NU], self.iopt[IO_M] = N, nu, m
         arrays = (
             self.iopt, self.dopt, self.x0, self.ref, self.qw, self.gamma, self.offset, self.obs,
