@@ -118,3 +118,10 @@ def test_result_files_and_columns(sim: Simulator, tmp_path: Path) -> None:
 def test_unknown_controller_refused(sim: Simulator) -> None:
     with pytest.raises(ValueError, match="controller must be one of"):
         sim.run("paper", controller="psychic")
+
+
+def test_oracle_detection_is_not_applicable(sim: Simulator) -> None:
+    m = sim.run("paper", controller="oracle").metrics
+    assert m["status"] == "completed"
+    assert m["detection"]["detected"] is None and m["detection"]["delay_s"] is None
+    assert m["detection"]["false_alarms"] == 0

@@ -241,8 +241,8 @@ def _print_metrics(rows: list[dict[str, Any]]) -> None:
         ("time to goal [s]", lambda m: f(m["time_to_goal_s"], 1)),
         ("faults", lambda m: ", ".join(
             f"wheel {x['wheel']} {x['kind']} @ {x['time_s']:g} s" for x in m["faults"]) or "none"),
-        ("detected", lambda m: f"wheel {m['detection']['wheel']}"
-            if m["detection"]["detected"] else "no"),
+        ("detected", lambda m: {True: f"wheel {m['detection']['wheel']}", False: "no",
+                                None: "n/a"}[m["detection"]["detected"]]),
         ("delay / bound [s]", lambda m: f"{f(m['detection']['delay_s'])} / "
             f"{f(m['detection']['bound_s'])}"),
         ("false alarms", lambda m: str(m["detection"]["false_alarms"])),

@@ -274,14 +274,21 @@ class Simulator:
                 g0, o0 = fault_vectors([f0], len(sc.robot.wheel_angles_deg))
                 b = detector.information_bound_s(f0.wheel, onset, gamma=g0, offset=o0)
                 bound = None if b is None or not math.isfinite(b) else float(b)
-        detection = {
-            "detected": detected,
-            "wheel": true_first[0].wheel if detected else (first.wheel if first else None),
-            "time_s": det_time,
-            "delay_s": (det_time - onset) if det_time is not None and onset is not None else None,
-            "bound_s": bound,
-            "false_alarms": int(false_alarms),
-        }
+        if controller == "oracle" and onset is not None:
+            # the oracle fixes the failed wheel's command to 0 from the onset, so the detector
+            # never sees it turn: detection is not applicable (null), false alarms still count
+            detection = {"detected": None, "wheel": None, "time_s": None, "delay_s": None,
+                         "bound_s": None, "false_alarms": int(false_alarms)}
+        else:
+            detection = {
+                "detected": detected,
+                "wheel": true_first[0].wheel if detected else (first.wheel if first else None),
+                "time_s": det_time,
+                "delay_s": (det_time - onset) if det_time is not None and onset is not None
+                else None,
+                "bound_s": bound,
+                "false_alarms": int(false_alarms),
+            }
         return {
             "scenario": sc.name,
             "seed": seed,
