@@ -170,6 +170,9 @@ class Simulator:
         q = start.copy()
         z = sensor.measure(q)
         detector.reset(z if z is not None else start)
+        # slot j keeps the meaning "wheel j failed" all run long (after a decision: failed in
+        # addition to the decided wheel), so the initial labels name the columns
+        labels = list(detector.hypotheses)
         u_prev = np.zeros(n)
         status = "timeout"
         time_to_goal: float | None = None
@@ -242,7 +245,7 @@ class Simulator:
             params=params, footprint_radius=fp, start=start, waypoints=wp_xy,
             obstacles=obstacles, faults=list(schedule.faults), dt=dt,
             t=t_arr, q_true=q_arr, q_est=log_qe[sl], omega_cmd=log_u[sl],
-            omega_actual=log_ua[sl], probs=log_p[sl], hypotheses=list(detector.hypotheses),
+            omega_actual=log_ua[sl], probs=log_p[sl], hypotheses=labels,
             decided_mode=log_mode[sl], model_gamma=log_gamma[sl], solve_ms=log_ms[sl],
             solver_status=log_status, clearance=clear, tracking_error=track,
             predicted=log_pred[sl], waypoint_index=log_wp[sl], metrics=metrics,
@@ -277,8 +280,10 @@ class Simulator:
         if controller == "oracle" and onset is not None:
             # the oracle fixes the failed wheel's command to 0 from the onset, so the detector
             # never sees it turn: detection is not applicable (null), false alarms still count
-            detection = {"detected": None, "wheel": None, "time_s": None, "delay_s": None,
-                         "bound_s": None, "false_alarms": int(false_alarms)}
+            detection: dict[str, Any] = {
+                "detected": None, "wheel": None, "time_s": None, "delay_s": None,
+                "bound_s": None, "false_alarms": int(false_alarms),
+            }
         else:
             detection = {
                 "detected": detected,

@@ -52,7 +52,8 @@ class SimResult:
     t : (K,) time [s]
     q_true, q_est : (K, 3) true and estimated pose
     omega_cmd, omega_actual : (K, n) commanded and actual wheel speeds [rad/s]
-    probs : (K, H) mode probabilities of the detector (``hypotheses`` labels them)
+    probs : (K, H) mode probabilities of the detector (``hypotheses`` labels them: slot j is
+        "wheel j failed"; after a decision, failed in addition to the decided wheel)
     decided_mode : (K,) int, 0 healthy, j = wheel j failed, -1 uncontrollable
     model_gamma : (K, n) fault matrix diagonal the controller used
     solve_ms : (K,) solve time [ms]; ``solver_status`` (K,) its status strings
