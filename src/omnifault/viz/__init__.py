@@ -1,7 +1,7 @@
 """Figures and animations of closed-loop runs.
 
 Every ``plot_*`` function takes a :class:`~omnifault.sim.result.SimResult` (or a list of them)
-and an optional ``ax``, draws, and returns the axes; nothing here calls ``plt.show()``.
+and an optional ``ax``, draws, and returns the axes; nothing here opens a window.
 :func:`save_figures` and :func:`animate` render off-screen with Agg and leave no figure open.
 """
 
