@@ -84,12 +84,11 @@ def expected_status(sc: Scenario) -> str:
 
 
 def fault_kind(res: SimResult) -> str | None:
-    """Kind the detector ended with: ``free`` if it adopted the free-spinning model (the decided
-    wheel's label then reads ``wheel j free-spinning``), ``held`` for the locked / stuck /
-    partial model of a detected fault, None if nothing was detected."""
+    """Kind the detector ended with: ``free`` if it adopted the free-spinning model, ``held``
+    for the locked / stuck / partial model of a detected fault, None if nothing was detected."""
     if not res.faults:
         return None
-    if any(h.endswith("free-spinning") for h in res.hypotheses):
+    if res.metrics["detection"].get("kind") == "free":
         return "free"
     return "held" if res.metrics["detection"]["detected"] else None
 

@@ -168,7 +168,7 @@ def test_locked_wheel_mission_completes_on_the_physics_plant(sim, wheel):
     expected = np.ones(3)
     expected[wheel - 1] = 0.0
     np.testing.assert_array_equal(res.model_gamma[-1], expected)
-    assert res.hypotheses[wheel] == f"wheel {wheel} failed"  # not reclassified as free
+    assert m["detection"]["kind"] != "free"  # not reclassified as free
     assert m["tracking_rmse_m"] < 0.06
 
 
@@ -180,7 +180,7 @@ def test_free_spinning_wheel_isolated_adopted_and_mission_completed(sim, wheel):
     assert det["detected"] and det["wheel"] == wheel and det["false_alarms"] == 0
     # a free wheel shows later than a locked one (it coasts), but within a few seconds
     assert 0.0 < det["delay_s"] <= 3.0
-    assert res.hypotheses[wheel] == f"wheel {wheel} free-spinning"
+    assert det["kind"] == "free"
     assert m["status"] == "completed" and m["waypoints_reached"] == 2
     assert m["collisions"] == 0
     assert np.all(res.model_gamma[-1][[i for i in range(3) if i != wheel - 1]] == 1.0)

@@ -50,7 +50,9 @@ def test_builtin_scenarios_complete_or_stop_safely(sim: Simulator, name: str) ->
         assert m["waypoints_reached"] == m["waypoints_total"]
     if load_scenario(name).faults and name != "double-fault":
         det = m["detection"]
-        assert det["detected"] and det["wheel"] == load_scenario(name).faults[0].wheel
+        fault = load_scenario(name).faults[0]
+        assert det["detected"] and det["wheel"] == fault.wheel
+        assert det["kind"] == fault.kind.value
         assert det["false_alarms"] == 0
 
 

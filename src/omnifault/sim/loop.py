@@ -239,6 +239,7 @@ class Simulator:
         metrics = self._metrics(
             sc, controller, seed, status, ref, time_to_goal, track, q_arr, obstacles, fp,
             collisions, schedule, detector, log_ms[sl], log_status, wall0,
+            None if out is None else out.kind,
         )
         return SimResult(
             scenario_name=sc.name, controller=controller, seed=seed, status=status,
@@ -257,7 +258,7 @@ class Simulator:
         sc: Scenario, controller: str, seed: int, status: str, ref: WaypointReference,
         time_to_goal: float | None, track: np.ndarray, q: np.ndarray, obstacles: list[Any],
         fp: float, collisions: int, schedule: FaultSchedule, detector: FaultDetector,
-        solve_ms: np.ndarray, statuses: list[str], wall0: float,
+        solve_ms: np.ndarray, statuses: list[str], wall0: float, final_kind: str | None,
     ) -> dict[str, Any]:
         faults = [
             {"wheel": f.wheel, "time_s": f.time, "kind": f.kind.value} for f in schedule.faults
@@ -282,7 +283,7 @@ class Simulator:
             # never sees it turn: detection is not applicable (null), false alarms still count
             detection: dict[str, Any] = {
                 "detected": None, "wheel": None, "time_s": None, "delay_s": None,
-                "bound_s": None, "false_alarms": int(false_alarms),
+                "bound_s": None, "false_alarms": int(false_alarms), "kind": None,
             }
         else:
             detection = {
@@ -293,6 +294,8 @@ class Simulator:
                 else None,
                 "bound_s": bound,
                 "false_alarms": int(false_alarms),
+                # the fault model the detector ended with (locked, stuck, partial, free)
+                "kind": final_kind if detected else None,
             }
         return {
             "scenario": sc.name,
