@@ -115,6 +115,12 @@ def test_result_files_and_columns(sim: Simulator, tmp_path: Path) -> None:
     onset = res.faults[0].time
     after = df["t"] >= onset
     assert np.all(df.loc[after, "omega_actual_3"] == 0.0)
+    # the decided mode and kind: healthy before the detection, wheel 3 locked from it on
+    t_det = m["detection"]["time_s"]
+    assert set(df.loc[df["t"] < t_det, "decided_mode"]) == {0}
+    assert set(df.loc[df["t"] >= t_det, "decided_mode"]) == {3}
+    assert set(df.loc[df["t"] >= t_det, "decided_kind"]) == {"locked"}
+    assert df.loc[df["t"] < t_det, "decided_kind"].isna().all()
 
 
 def test_unknown_controller_refused(sim: Simulator) -> None:

@@ -165,6 +165,7 @@ class Simulator:
         log_status: list[str] = []
         log_pred = np.zeros((K, Np1, 3))
         log_wp = np.zeros(K, dtype=np.int64)
+        log_kind: list[str] = []
 
         plant.reset(start)
         q = start.copy()
@@ -210,6 +211,7 @@ class Simulator:
             log_mode[k] = -1 if out.status == "uncontrollable" else out.decided_mode
             log_ms[k], log_pred[k], log_wp[k] = solve_ms, pred, ref.index
             log_status.append(info_status)
+            log_kind.append(out.kind or "" if out.decision is not None else "")
             if uncontrollable:
                 # the robot is stopped and stays stopped: the mission cannot go on
                 status = "uncontrollable"
@@ -250,7 +252,7 @@ class Simulator:
             decided_mode=log_mode[sl], model_gamma=log_gamma[sl], solve_ms=log_ms[sl],
             solver_status=log_status, clearance=clear, tracking_error=track,
             predicted=log_pred[sl], waypoint_index=log_wp[sl], metrics=metrics,
-            scenario=sc.model_dump(mode="json"),
+            scenario=sc.model_dump(mode="json"), decided_kind=log_kind,
         )
 
     @staticmethod

@@ -61,6 +61,8 @@ class SimResult:
     tracking_error : (K,) distance to the reference polyline [m]
     predicted : (K, N+1, 3) the controller's predicted horizon at each step
     waypoint_index : (K,) index of the waypoint being tracked
+    decided_kind : (K,) fault model the detector holds for the decided wheel ("" while healthy;
+        locked, stuck, partial or free)
     metrics : the ``metrics.json`` dictionary
     """
 
@@ -92,6 +94,7 @@ class SimResult:
     waypoint_index: NDArray[np.int64]
     metrics: dict[str, Any] = field(default_factory=dict)
     scenario: dict[str, Any] = field(default_factory=dict)
+    decided_kind: list[str] = field(default_factory=list)
 
     @property
     def detection_time_s(self) -> float | None:
@@ -117,6 +120,8 @@ class SimResult:
         for h, label in enumerate(self.hypotheses):
             cols[f"p_{_slug(label)}"] = self.probs[:, h]
         cols["decided_mode"] = self.decided_mode
+        if len(self.decided_kind) == self.n_steps:
+            cols["decided_kind"] = self.decided_kind
         for j in range(n):
             cols[f"gamma_model_{j + 1}"] = self.model_gamma[:, j]
         cols["waypoint_index"] = self.waypoint_index
