@@ -43,6 +43,7 @@ import numpy as np
 
 from omnifault.config import Scenario, list_scenarios, load_scenario, scenario_from_dict
 from omnifault.sim import SimResult, Simulator
+from omnifault.sim.metrics import format_value
 
 PAPER = ("paper", "paper-obstacles")
 PLANTS = ("kinematic", "mujoco")
@@ -136,13 +137,7 @@ def run(label: str, plant: str, sc: Scenario, controller: str = CONTROLLER,
 
 # --------------------------------------------------------------------------- printing
 def fmt(v: Any, d: int = 2) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.{d}f}"
-    return str(v)
+    return format_value(v, d, missing="-")
 
 
 def print_rows(rows: list[dict[str, Any]], first: str = "plant") -> None:

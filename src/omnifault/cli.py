@@ -228,8 +228,7 @@ def _print_metrics(rows: list[dict[str, Any]]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    def f(v: Any, d: int = 2) -> str:
-        return "–" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
+    from omnifault.sim.metrics import format_value as f
 
     table = Table(title=f"omnifault run: {rows[0]['scenario']}")
     table.add_column("metric")

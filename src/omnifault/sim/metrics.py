@@ -47,3 +47,15 @@ def solver_summary(solve_ms: ArrayLike, statuses: Sequence[str]) -> dict[str, An
 def rms(values: ArrayLike) -> float:
     v = np.asarray(values, dtype=float)
     return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
+
+
+def format_value(v: Any, digits: int = 2, missing: str = "–") -> str:
+    """A metric for a table: floats to ``digits`` decimals, booleans as yes/no, None as
+    ``missing``."""
+    if v is None:
+        return missing
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)

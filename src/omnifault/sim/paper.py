@@ -11,6 +11,7 @@ from typing import Any
 
 from omnifault.config import load_scenario, with_overrides
 from omnifault.sim.loop import CONTROLLERS, Simulator
+from omnifault.sim.metrics import format_value as _fmt
 from omnifault.sim.result import SimResult
 
 PAPER_DELAY_S = 5.0  # the paper's Sec. V: fault at t = 10 s, identified at t = 15 s
@@ -27,16 +28,6 @@ class PaperReport:
     @property
     def report_path(self) -> Path:
         return self.out_dir / "report.md"
-
-
-def _fmt(v: Any, digits: int = 2) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return f"{v:.{digits}f}"
-    return str(v)
 
 
 def _row(scenario: str, mode: int, res: SimResult) -> dict[str, Any]:

@@ -332,6 +332,21 @@ typedef struct {
     int term_on;
 } prob_t;
 
+/* Arguments of omf_stage for stage k (state, input, reference, weights, model parameters). */
+static void stage_args(const prob_t* P, const double* X, const double* U, int k,
+                       const double** arg) {
+    arg[0] = X + k * NX;
+    arg[1] = U + k * NU;
+    arg[2] = P->ref + 3 * k;
+    arg[3] = P->qw + 3 * k;
+    arg[4] = P->gamma;
+    arg[5] = P->offset;
+    arg[6] = P->obs;
+    arg[7] = &P->dt;
+    arg[8] = &P->rw;
+    arg[9] = &P->rdw;
+}
+
 /* Evaluate the model (values and Jacobians) along (X, U) into L. */
 static int eval_model(ws_t* W, const prob_t* P, const double* X, const double* U, lin_t* L) {
     const dims_t* d = &W->d;
@@ -339,16 +354,7 @@ static int eval_model(ws_t* W, const prob_t* P, const double* X, const double* U
     const double* arg[16];
     double* res[16];
     for (int k = 0; k < d->N; ++k) {
-        arg[0] = X + k * nx;
-        arg[1] = U + k * nu;
-        arg[2] = P->ref + 3 * k;
-        arg[3] = P->qw + 3 * k;
-        arg[4] = P->gamma;
-        arg[5] = P->offset;
-        arg[6] = P->obs;
-        arg[7] = &P->dt;
-        arg[8] = &P->rw;
-        arg[9] = &P->rdw;
+        stage_args(P, X, U, k, arg);
         res[0] = L->f + k * nx;
         res[1] = L->A + k * nx * nx;
         res[2] = L->B + k * nx * nu;
@@ -940,16 +946,7 @@ static int rollout(ws_t* W, const prob_t* P, double* X, const double* U) {
     for (int k = 0; k < d->N; ++k) {
         const double* arg[16];
         double* res[16];
-        arg[0] = X + k * NX;
-        arg[1] = U + k * NU;
-        arg[2] = P->ref + 3 * k;
-        arg[3] = P->qw + 3 * k;
-        arg[4] = P->gamma;
-        arg[5] = P->offset;
-        arg[6] = P->obs;
-        arg[7] = &P->dt;
-        arg[8] = &P->rw;
-        arg[9] = &P->rdw;
+        stage_args(P, X, U, k, arg);
         res[0] = X + (k + 1) * NX;
         res[1] = W->trial.A;
         res[2] = W->trial.B;
@@ -975,16 +972,7 @@ static int shift_guess(ws_t* W, const prob_t* P, double* X, double* U, double* l
     const double* arg[16];
     double* res[16];
     int k = N - 1;
-    arg[0] = X + k * NX;
-    arg[1] = U + k * NU;
-    arg[2] = P->ref + 3 * k;
-    arg[3] = P->qw + 3 * k;
-    arg[4] = P->gamma;
-    arg[5] = P->offset;
-    arg[6] = P->obs;
-    arg[7] = &P->dt;
-    arg[8] = &P->rw;
-    arg[9] = &P->rdw;
+    stage_args(P, X, U, k, arg);
     res[0] = X + N * NX;
     res[1] = W->trial.A;
     res[2] = W->trial.B;
