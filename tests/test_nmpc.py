@@ -347,7 +347,7 @@ def test_bad_step_input_refused(mpc: NMPC) -> None:
         mpc.make_step(np.zeros(3), np.zeros((4, 3)), g)
     with pytest.raises(ValueError, match="x must be finite"):
         mpc.make_step(np.array([0.0, np.nan, 0.0]), np.zeros(3), g)
-    with pytest.raises(ValueError, match=r"gamma must have shape \(3,\)"):
+    with pytest.raises(ValueError, match=r"gamma must have 3 entries, got 2"):
         mpc.make_step(np.zeros(3), np.zeros(3), np.ones(2))
     with pytest.raises(ValueError, match=r"gamma must lie in \[0, 1\]"):
         mpc.make_step(np.zeros(3), np.zeros(3), np.array([1.0, 1.5, 1.0]))

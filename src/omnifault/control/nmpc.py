@@ -25,6 +25,7 @@ from omnifault.control.problem import OCPFunctions, ocp_functions
 from omnifault.control.reference import shape_around_obstacles
 from omnifault.control.settings import NMPCSettings
 from omnifault.model import Obstacle, RobotParams, step_exact
+from omnifault.model.validation import check_gamma, check_vector
 
 FloatArray = NDArray[np.float64]
 
@@ -90,26 +91,6 @@ class StepInfo:
     def ok(self) -> bool:
         """A fresh plan was applied (converged or iteration limit)."""
         return self.status in ("converged", "iteration_limit")
-
-
-def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of {n} numbers, got {value!r}") from None
-    if a.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    if not np.isfinite(a).all():
-        raise ValueError(f"{name} must be finite, got {a.tolist()}")
-    return a
-
-
-def _gamma(value: ArrayLike, n: int) -> FloatArray:
-    g = _vector("gamma", value, n)
-    # estimates may overshoot [0, 1] by rounding; anything beyond that is an error
-    if np.any(g < -1e-6) or np.any(g > 1.0 + 1e-6):
-        raise ValueError(f"gamma must lie in [0, 1], got {g.tolist()}")
-    return np.clip(g, 0.0, 1.0)
 
 
 class NMPC:
@@ -326,12 +307,12 @@ class NMPC:
         """
         t0 = time.perf_counter()
         n = self.n
-        xv = _vector("x", x, 3)
+        xv = check_vector("x", x, 3)
         r = self._reference(ref)
-        g = _gamma(gamma, n)
-        o = np.zeros(n) if offset is None else _vector("offset", offset, n)
+        g = check_gamma(gamma, n)
+        o = np.zeros(n) if offset is None else check_vector("offset", offset, n)
         if u_prev is not None:
-            self._u_prev = _vector("u_prev", u_prev, n).copy()
+            self._u_prev = check_vector("u_prev", u_prev, n).copy()
         failed = g <= FAILED_GAMMA
         n_failed = int(failed.sum())
         if n_failed >= 2 or n - n_failed < 2:
@@ -511,14 +492,14 @@ class NMPC:
         structured SQP instead of the CasADi functions (both must agree). No shaping of the
         reference is applied here.
         """
-        xv = _vector("x", x, 3)
+        xv = check_vector("x", x, 3)
         Ua = np.asarray(U, dtype=float)
         if Ua.shape != (self.N, self.n) or not np.all(np.isfinite(Ua)):
             raise ValueError(f"U must be a finite array of shape ({self.N}, {self.n})")
         r = self._reference(ref)
-        g = _gamma(gamma, self.n)
-        o = np.zeros(self.n) if offset is None else _vector("offset", offset, self.n)
-        up = np.zeros(self.n) if u_prev is None else _vector("u_prev", u_prev, self.n)
+        g = check_gamma(gamma, self.n)
+        o = np.zeros(self.n) if offset is None else check_vector("offset", offset, self.n)
+        up = np.zeros(self.n) if u_prev is None else check_vector("u_prev", u_prev, self.n)
         degraded = bool((g < 1.0).any() or (o != 0.0).any())
         buf: Any = SimpleNamespace()
         buf.obs = self.backend.obs.copy()

@@ -99,16 +99,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from omnifault.estimation._functions import NX, bank_function
 from omnifault.estimation.bound import BoundHistory, information_bound
-from omnifault.estimation.ekf import (
+from omnifault.estimation.settings import DetectorSettings
+from omnifault.model import RobotParams
+from omnifault.model.validation import (
     check_dt,
     check_pose,
     check_pose_std,
     check_vector,
     check_wheel_std,
-    measurement_ok,
+    measurement_or_none,
 )
-from omnifault.estimation.settings import DetectorSettings
-from omnifault.model import RobotParams
 
 FloatArray = NDArray[np.float64]
 
@@ -472,7 +472,7 @@ class FaultDetector:
             skips the update (counted in :attr:`skipped_updates`).
         """
         w = check_vector("omega_cmd", omega_cmd, self.n)
-        zv = measurement_ok(z)
+        zv = measurement_or_none(z)
         H, ref, F = self.H, self._ref, self._F
         inp = self._in
         X = inp["X"]

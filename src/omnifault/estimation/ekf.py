@@ -12,7 +12,6 @@ of one wheel as augmented states (actual speed ``gamma_j * omega_j + o_j``).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,62 +19,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from omnifault.estimation._functions import NX, predict_function, update_function
 from omnifault.model import RobotParams
+from omnifault.model.validation import (
+    check_dt,
+    check_pose,
+    check_pose_std,
+    check_vector,
+    check_wheel_std,
+    measurement_or_none,
+)
 
 FloatArray = NDArray[np.float64]
-
-#: Smallest pose standard deviation used in R [m, rad]: a noise-free sensor is modelled as this.
-MIN_POSE_STD = 1e-5
-
-
-def check_dt(dt: float) -> float:
-    if isinstance(dt, bool) or not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0:
-        raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
-    return float(dt)
-
-
-def check_pose_std(pose_std: ArrayLike) -> FloatArray:
-    s = np.asarray(pose_std, dtype=float).reshape(-1)
-    if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s < 0):
-        raise ValueError(f"pose_std must be 3 finite values >= 0 [m, m, rad], got {s.tolist()}")
-    return np.maximum(s, MIN_POSE_STD)
-
-
-def check_wheel_std(wheel_std: float) -> float:
-    if not isinstance(wheel_std, int | float) or not math.isfinite(wheel_std) or wheel_std < 0:
-        raise ValueError(f"wheel_std must be a finite number >= 0 rad/s, got {wheel_std!r}")
-    return float(wheel_std)
-
-
-def check_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
-    try:
-        v = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be {n} numbers, got {value!r}") from None
-    if v.shape != (n,):
-        raise ValueError(f"{name} must have {n} entries (one per wheel), got {v.shape[0]}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be finite, got {v.tolist()}")
-    return v
-
-
-def check_pose(name: str, value: ArrayLike) -> FloatArray:
-    return check_vector(name, value, 3)
-
-
-def measurement_ok(z: ArrayLike | None) -> FloatArray | None:
-    """The measurement as a (3,) array, or ``None`` when missing or not finite."""
-    if z is None:
-        return None
-    try:
-        v = np.asarray(z, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"a pose measurement must be 3 numbers or None, got {z!r}") from None
-    if v.shape != (3,):
-        raise ValueError(f"a pose measurement must have 3 entries [x, y, phi], got {v.shape[0]}")
-    if not np.all(np.isfinite(v)):
-        return None
-    return v
-
 
 class EKF:
     """EKF over ``q = [x, y, phi]`` (plus ``[gamma_j, o_j]`` when ``estimate_wheel`` is set).
@@ -247,7 +200,7 @@ class EKF:
 
         Returns ``True`` when the measurement was used.
         """
-        v = measurement_ok(z)
+        v = measurement_or_none(z)
         if v is None:
             self.skipped_updates += 1
             return False

@@ -29,6 +29,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from omnifault.model.validation import check_finite
+
 FloatArray = NDArray[np.float64]
 
 #: Below this |phi_dot * dt| the SE(2) exponential uses its Taylor series.
@@ -73,11 +75,6 @@ def wrap_angle(a: Any) -> Any:
     return np.where(np.isclose(w, -np.pi, rtol=0.0, atol=1e-15), np.pi, w)
 
 
-def _check_finite(name: str, value: float) -> None:
-    if not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-
-
 @dataclass(frozen=True)
 class RobotParams:
     """Geometry and limits of an N-wheel omni base.
@@ -109,9 +106,9 @@ class RobotParams:
     S_body_pinv: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        _check_finite("wheel_radius", self.wheel_radius)
-        _check_finite("body_radius", self.body_radius)
-        _check_finite("max_wheel_speed", self.max_wheel_speed)
+        check_finite("wheel_radius", self.wheel_radius)
+        check_finite("body_radius", self.body_radius)
+        check_finite("max_wheel_speed", self.max_wheel_speed)
         if self.wheel_radius <= 0:
             raise ValueError(f"wheel_radius must be > 0 m, got {self.wheel_radius}")
         if self.body_radius <= 0:
@@ -124,7 +121,7 @@ class RobotParams:
                 f"wheel_angles must list at least 3 wheels, got {len(angles)}: {angles}"
             )
         for i, a in enumerate(angles):
-            _check_finite(f"wheel_angles[{i}]", a)
+            check_finite(f"wheel_angles[{i}]", a)
         object.__setattr__(self, "wheel_angles", angles)
         th = np.array(angles)
         S_b = np.column_stack([-np.sin(th), np.cos(th), np.full(th.shape, self.body_radius)])
