@@ -1,4 +1,5 @@
-# omnifault: `make run` runs the main job, `make test` runs ruff, mypy and the test suite.
+# omnifault: `make run` runs the main job, `make test` runs ruff, mypy, the import layers and the
+# test suite.
 # Both create .venv when it is missing and install the package with its pinned dependencies.
 PYTHON ?= python3
 VENV := .venv
@@ -24,11 +25,13 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy src/omnifault
+	$(BIN)/lint-imports
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy src/omnifault
+	$(BIN)/lint-imports
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/nmpc.py

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from omnifault.model import Fault, FaultSchedule, RobotParams, step_exact, wheel_matrix
-from omnifault.sim.metrics import distance_to_polyline, solver_summary
+from omnifault.sim.metrics import SolverMetrics, distance_to_polyline, solver_metrics
 from omnifault.sim.plant import KinematicPlant, PoseSensor
 
 
@@ -89,7 +89,7 @@ def test_distance_to_polyline() -> None:
     np.testing.assert_allclose(d, [0.5, 1.0, 1.0, 1.0])
 
 
-def test_solver_summary() -> None:
-    s = solver_summary([1.0, 2.0, 3.0, 0.0], ["converged", "fallback", "failed", "uncontrollable"])
-    assert s == {"steps": 3, "median_ms": 2.0, "p95_ms": pytest.approx(2.9), "max_ms": 3.0,
-                 "failures": 1, "fallbacks": 1}
+def test_solver_metrics() -> None:
+    s = solver_metrics([1.0, 2.0, 3.0, 0.0], ["converged", "fallback", "failed", "uncontrollable"])
+    assert s == SolverMetrics(steps=3, median_ms=2.0, p95_ms=pytest.approx(2.9), max_ms=3.0,
+                              failures=1, fallbacks=1)

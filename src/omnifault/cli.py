@@ -135,80 +135,66 @@ def lie_command(
         if m.brackets:
             console.print(escape(f"mode {m.mode}: " + "; ".join(m.bracket_fields)), soft_wrap=True)
 
-# --- control: omnifault bench nmpc -------------------------------------------------------
+# --- benchmarks: omnifault bench NAME [ARGS] (launchers of the scripts in benchmarks/) -----
+
+#: ``omnifault bench NAME`` -> ``benchmarks/<script>`` of the source repository.
+BENCHMARKS: dict[str, tuple[str, str]] = {
+    "nmpc": ("nmpc.py", "NMPC solve times: structured SQP vs CasADi + Ipopt vs do-mpc."),
+    "fdi": ("fdi.py", "Fault detection and isolation: delays vs the bound, false alarms, cost."),
+    "mission": ("mission.py", "Wall time of a 60 s mission and the loop's overhead."),
+    "campaign": ("campaign.py", "Campaign throughput with local workers."),
+    "mujoco-missions": ("mujoco_missions.py", "Every built-in mission on both plants."),
+    "mujoco-validation": ("mujoco_validation.py", "MuJoCo plant: slip, transients, faults."),
+}
 
 
-@bench_app.command("nmpc")
-def bench_nmpc(
-    quick: bool = typer.Option(False, "--quick", help="Short run (60 steps per mode)."),
-    out: str = typer.Option("benchmarks/results/nmpc.json", "--out", help="JSON file of figures."),
-    solvers: str = typer.Option(
-        "sqp,ipopt,do-mpc",
-        "--solvers",
-        help="Comma-separated subset of sqp, ipopt, do-mpc (also sqpmethod-qrqp, "
-        "sqpmethod-osqp, sqpmethod-qpoases: slow).",
-    ),
-    horizons: str = typer.Option("", "--horizons", help="Comma-separated N of the scaling study."),
-) -> None:
-    """NMPC solve times: structured SQP vs CasADi + Ipopt (warm) vs do-mpc."""
-    from omnifault.control.benchmark import ALTERNATIVES, SOLVERS, run_nmpc_benchmark
+def benchmarks_dir() -> Path | None:
+    """The source repository's ``benchmarks/`` (``$OMNIFAULT_BENCHMARKS`` overrides)."""
+    import os
 
-    names = [s.strip() for s in solvers.split(",") if s.strip()]
-    bad = [s for s in names if s not in SOLVERS + ALTERNATIVES]
-    if not names or bad:
-        fail(f"--solvers {solvers!r}: allowed are {', '.join(SOLVERS + ALTERNATIVES)}")
-    try:
-        hs = [int(h) for h in horizons.split(",") if h.strip()] or None
-    except ValueError:
-        fail(f"--horizons {horizons!r}: give comma-separated integers")
-    if hs is not None and any(h < 1 for h in hs):
-        fail(f"--horizons {horizons!r}: every horizon must be >= 1")
-    run_nmpc_benchmark(quick=quick, solvers=names, horizons=hs, out=out)
+    env = os.environ.get("OMNIFAULT_BENCHMARKS")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / "benchmarks" / "nmpc.py").is_file() and (parent / "src").is_dir():
+            return parent / "benchmarks"
+    return None
 
 
-# --- estimation: omnifault bench fdi -----------------------------------------------------
+def launch_benchmark(script: str, args: list[str]) -> None:
+    """Run ``benchmarks/<script>`` with this Python and exit with its exit code."""
+    import subprocess
+    import sys
+
+    root = benchmarks_dir()
+    path = None if root is None else root / script
+    if path is None or not path.is_file():
+        fail(
+            f"benchmarks/{script} was not found: the benchmarks ship with the source repository "
+            "(benchmarks/ beside src/); run from a checkout or set OMNIFAULT_BENCHMARKS"
+        )
+        return
+    raise typer.Exit(subprocess.run([sys.executable, str(path), *args], check=False).returncode)
 
 
-@bench_app.command("fdi")
-def bench_fdi(
-    quick: bool = typer.Option(False, "--quick", help="Smoke test: a few runs only."),
-    seed: int = typer.Option(0, "--seed", help="Root seed of the runs."),
-    out: Path = typer.Option(
-        Path("benchmarks/results/fdi.json"), "--out", help="JSON file with every figure and run."
-    ),
-) -> None:
-    """Fault detection and isolation: delays vs the information bound, false alarms, cost."""
-    from omnifault.estimation.benchmark import format_report, run_fdi_benchmark
-
-    if seed < 0:
-        fail(f"--seed must be >= 0, got {seed}")
-    rep = run_fdi_benchmark(
-        quick=quick, seed=seed, out=out, progress=lambda m: typer.echo(m, err=True)
+def _bench_command(name: str, script: str, help_text: str) -> None:
+    @bench_app.command(
+        name,
+        help=f"{help_text} Runs benchmarks/{script}; arguments are passed on (try --help).",
+        context_settings={"allow_extra_args": True, "ignore_unknown_options": True,
+                          "help_option_names": []},  # fmt: skip
+        add_help_option=False,
     )
-    typer.echo(format_report(rep))
-    typer.echo(f"wrote {out}")
+    def command(ctx: typer.Context) -> None:
+        launch_benchmark(script, list(ctx.args))
+
+
+for _name, (_script, _help) in BENCHMARKS.items():
+    _bench_command(_name, _script, _help)
 
 
 # --- sim: omnifault run / reproduce-paper / scenarios / scenario show --------------------
-
-
-@bench_app.command("mission")
-def bench_mission_cmd(
-    repeats: int = typer.Option(5, "--repeats", help="Timed runs after the first."),
-    out: Path = typer.Option(Path("benchmarks/results/mission.json"), "--out"),
-) -> None:
-    """Wall time of a 60 s mission (600 steps, detector + NMPC, no figures)."""
-    from omnifault.sim.benchmark import (
-        format_mission_benchmark,
-        run_mission_benchmark,
-        write_json,
-    )
-
-    if repeats < 1:
-        fail(f"--repeats must be >= 1, got {repeats}")
-    r = run_mission_benchmark(repeats=repeats)
-    typer.echo(format_mission_benchmark(r))
-    typer.echo(f"wrote {write_json(r, out)}")
 
 scenario_app = typer.Typer(help="Show built-in scenarios.", no_args_is_help=True)
 app.add_typer(scenario_app, name="scenario")
@@ -301,11 +287,19 @@ def run_cmd(
             def advance(k: int, total: int, t: Any = task, b: Any = bar) -> None:
                 b.update(t, completed=k, total=total)
 
-            res = sim.run(sc, controller=c, progress=advance)
-        rows.append(res.metrics)
+            res = sim.run(sc, controller=c, progress=advance, bound=True)
+        rows.append(res.metrics.to_dict())
         if out is not None:
             target = out / c if len(ctrls) > 1 else out
-            res.save(target, figures=not no_plots, fmt=fmt, animate=animate)
+            res.save(target)
+            if not no_plots:
+                from omnifault.viz import save_figures
+
+                save_figures(res, target, fmt=fmt)
+            if animate:
+                from omnifault.viz import animate as make_animation
+
+                make_animation(res, target)
             typer.echo(f"wrote {target}/")
     _print_metrics(rows)
 
@@ -316,14 +310,14 @@ def reproduce_paper_cmd(
     no_plots: bool = typer.Option(False, "--no-plots", help="Skip the figures."),
 ) -> None:
     """Modes 0-3 on `paper` and `paper-obstacles` with all three controllers; report.md."""
-    from omnifault.sim.paper import reproduce_paper
+    from omnifault.paper import reproduce_paper
 
     def on_run(name: str, mode: int, ctrl: str, res: Any) -> None:
         m = res.metrics
-        d = m["detection"]["delay_s"]
+        d = m.detection.delay_s
         typer.echo(
-            f"{name:16s} mode {mode} {ctrl:12s} {m['status']:14s} "
-            f"waypoints {m['waypoints_reached']}/{m['waypoints_total']}  "
+            f"{name:16s} mode {mode} {ctrl:12s} {m.status:14s} "
+            f"waypoints {m.waypoints_reached}/{m.waypoints_total}  "
             f"delay {'–' if d is None else f'{d:.2f} s'}"
         )
 
@@ -485,40 +479,16 @@ def report_command(
 # --- physics: omnifault validate-mujoco --------------------------------------------------
 
 
-@app.command("validate-mujoco")
-def validate_mujoco_cmd(
-    out: Path | None = typer.Option(None, "--out", help="Write the result as JSON here."),
-    timestep: float | None = typer.Option(None, "--timestep", help="Physics step [s]."),
-    noslip: int | None = typer.Option(None, "--noslip", help="No-slip solver iterations."),
-    cone: str | None = typer.Option(None, "--cone", help="Friction cone: elliptic | pyramidal."),
-    duration: float = typer.Option(2.0, "--duration", help="Length of each run [s] (>= 1)."),
-    timing: bool = typer.Option(True, "--timing/--no-timing", help="Time a plant step too."),
-) -> None:
-    """Validate the MuJoCo plant: steady-state slip, transients, faults, step cost."""
-    import pydantic
-
-    try:
-        from omnifault.sim.mujoco_plant import MujocoSettings
-        from omnifault.sim.physics_validation import (
-            format_validation,
-            validate_mujoco,
-            write_validation,
-        )
-    except ImportError as err:  # pragma: no cover - depends on the optional extra
-        fail(f"validate-mujoco needs the 'mujoco' extra (pip install omnifault[mujoco]): {err}")
-    given = {"timestep": timestep, "noslip_iterations": noslip, "cone": cone}
-    try:
-        settings = MujocoSettings.model_validate({k: v for k, v in given.items() if v is not None})
-    except pydantic.ValidationError as err:
-        e = err.errors()[0]
-        fail(f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']} (got {e.get('input')!r})")
-    try:
-        result = validate_mujoco(settings=settings, duration=duration, timing=timing)
-    except ValueError as err:
-        fail(str(err))
-    typer.echo(format_validation(result))
-    if out is not None:
-        typer.echo(f"wrote {write_validation(result, out)}")
+@app.command(
+    "validate-mujoco",
+    help="Validate the MuJoCo plant (slip, transients, faults, step cost). Runs "
+    "benchmarks/mujoco_validation.py; arguments are passed on (try --help).",
+    context_settings={"allow_extra_args": True, "ignore_unknown_options": True,
+                      "help_option_names": []},  # fmt: skip
+    add_help_option=False,
+)
+def validate_mujoco_cmd(ctx: typer.Context) -> None:
+    launch_benchmark("mujoco_validation.py", list(ctx.args))
 
 
 def main() -> None:

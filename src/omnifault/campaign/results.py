@@ -35,11 +35,12 @@ from typing import Any
 
 import pandas as pd
 
+from omnifault.sim.result import TIMING_FIELDS
+from omnifault.sim.table import is_scalar, metrics_columns
+
 #: Metrics that are measured wall-clock times: they differ between two executions of the same
 #: run and are left out when runs are compared for identity.
-MEASURED_METRICS: tuple[str, ...] = (
-    "wall_time_s", "solver.median_ms", "solver.p95_ms", "solver.max_ms",
-)
+MEASURED_METRICS: tuple[str, ...] = TIMING_FIELDS
 #: Table columns that record where or how fast a row ran (not what it computed).
 MEASURED_COLUMNS: tuple[str, ...] = (
     "wall_time_s", "solver_median_ms", "solver_p95_ms", "solver_max_ms", "worker", "elapsed_s",
@@ -137,12 +138,8 @@ def make_record(
     }
 
 
-def _scalar(v: Any) -> bool:
-    return v is None or isinstance(v, str | int | float | bool)
-
-
 def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
-    if _scalar(value):
+    if is_scalar(value):
         out[prefix] = value
     elif isinstance(value, list):
         for i, v in enumerate(value):
@@ -162,23 +159,7 @@ def record_to_row(rec: dict[str, Any]) -> dict[str, Any]:
     for path, value in (rec.get("params") or {}).items():
         _flatten(f"param.{path}", value, row)
     m = rec.get("metrics") or {}
-    for k, v in m.items():
-        if k in ("seed", "controller", "status", "scenario"):
-            continue
-        if k == "faults" and isinstance(v, list):
-            row["n_faults"] = len(v)
-            first = v[0] if v else {}
-            row["fault_wheel"] = first.get("wheel")
-            row["fault_time_s"] = first.get("time_s")
-            row["fault_kind"] = first.get("kind")
-            row["faults_json"] = json.dumps(v)
-        elif isinstance(v, dict):
-            for k2, v2 in v.items():
-                row[f"{k}_{k2}"] = v2 if _scalar(v2) else json.dumps(v2)
-        elif isinstance(v, list):
-            row[f"{k}_json"] = json.dumps(v)
-        else:
-            row[k] = v
+    row.update(metrics_columns(m))
     row["n_wheels"] = rec.get("n_wheels")
     row["dt"] = rec.get("dt")
     row["worker"] = rec.get("worker")

@@ -351,8 +351,12 @@ def replay(
                 except Exception as err:  # noqa: BLE001 - same contract as a campaign row
                     error = f"{type(err).__name__}: {err}"
                 else:
-                    res.save(target, figures=figures)
-                    metrics = res.metrics
+                    res.save(target)
+                    if figures:
+                        from omnifault.viz import save_figures
+
+                        save_figures(res, target)
+                    metrics = res.metrics.to_dict()
             else:
                 outcome = execute_task(
                     {"run": run, "controller": c, "seed": sample.seed,

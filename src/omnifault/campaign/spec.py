@@ -48,8 +48,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from omnifault.campaign.distributions import Distribution, parse_distribution
 from omnifault.campaign.paths import PathError, expand_path, get_path, set_path
+from omnifault.sim.controllers import CONTROLLERS
 
-CONTROLLERS: tuple[str, ...] = ("fault-aware", "oracle", "unaware")
 _ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx|inproc)://\S+$")
 
 

@@ -34,6 +34,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from omnifault.sim.table import active_fault, column, is_nan, numeric, run_end_s, truthy
+
 Z95 = 1.959963984540054  # standard normal 97.5 % quantile
 
 
@@ -65,7 +67,7 @@ def _rate(k: int, n: int) -> dict[str, Any]:
 
 
 def _q(values: Any, qs: Sequence[float] = (50, 95)) -> dict[str, Any]:
-    v = np.asarray([x for x in values if x is not None and not _isnan(x)], dtype=float)
+    v = np.asarray([x for x in values if x is not None and not is_nan(x)], dtype=float)
     out: dict[str, Any] = {"n": int(v.size)}
     for q in qs:
         key = "median" if q == 50 else f"p{int(q):02d}"
@@ -74,61 +76,19 @@ def _q(values: Any, qs: Sequence[float] = (50, 95)) -> dict[str, Any]:
     return out
 
 
-def _isnan(x: Any) -> bool:
-    try:
-        return bool(np.isnan(x))
-    except TypeError:
-        return False
-
-
-def _col(df: pd.DataFrame, name: str, default: Any = np.nan) -> pd.Series:
-    if name in df.columns:
-        return df[name]
-    return pd.Series([default] * len(df), index=df.index, dtype=object)
-
-
-def _num(df: pd.DataFrame, name: str) -> pd.Series:
-    return pd.to_numeric(_col(df, name), errors="coerce")
-
-
-def _truthy(s: pd.Series) -> pd.Series:
-    def one(v: Any) -> bool:
-        if isinstance(v, str):
-            return v.strip().lower() == "true"
-        if v is None or _isnan(v):
-            return False
-        return bool(v)
-
-    return s.map(one).astype(bool)
-
-
-def run_end_s(df: pd.DataFrame) -> pd.Series:
-    """End time of each row [s]: time to goal if completed, else solver steps x dt."""
-    ttg = _num(df, "time_to_goal_s")
-    steps_end = _num(df, "solver_steps") * _num(df, "dt")
-    return ttg.where(ttg.notna(), steps_end)
-
-
-def active_fault(df: pd.DataFrame) -> pd.Series:
-    """Rows whose first fault's onset comes before the end of the run."""
-    onset = _num(df, "fault_time_s")
-    end = run_end_s(df)
-    return onset.notna() & (end.isna() | (onset < end))
-
-
 def _has_detection(df: pd.DataFrame) -> pd.Series:
     """Rows that report a detection outcome (``detection_detected`` present)."""
-    return _col(df, "detection_detected", None).notna()
+    return column(df, "detection_detected", None).notna()
 
 
 def confusion_matrix(df: pd.DataFrame, n_wheels: int) -> np.ndarray:
     """``(n+1, n+1)`` counts: true wheel (0 = no fault) x detected wheel (0 = none)."""
     m = np.zeros((n_wheels + 1, n_wheels + 1), dtype=int)
     act = active_fault(df)
-    onset = _num(df, "fault_time_s")
-    detected = _truthy(_col(df, "detection_detected", False))
-    det_wheel = _num(df, "detection_wheel")
-    true_w = _num(df, "fault_wheel")
+    onset = numeric(df, "fault_time_s")
+    detected = truthy(column(df, "detection_detected", False))
+    det_wheel = numeric(df, "detection_wheel")
+    true_w = numeric(df, "fault_wheel")
     has = _has_detection(df)
     for i in df.index:
         if onset.notna()[i] and not act[i]:
@@ -147,41 +107,41 @@ def confusion_matrix(df: pd.DataFrame, n_wheels: int) -> np.ndarray:
 
 def ecdf(values: Any) -> dict[str, list[float]]:
     """Empirical CDF: sorted values and ``F = i / n`` at each."""
-    v = np.sort(np.asarray([x for x in values if x is not None and not _isnan(x)], dtype=float))
+    v = np.sort(np.asarray([x for x in values if x is not None and not is_nan(x)], dtype=float))
     n = v.size
     return {"x": v.tolist(), "F": (np.arange(1, n + 1) / n).tolist() if n else []}
 
 
 def summarize_controller(df: pd.DataFrame, n_wheels: int) -> dict[str, Any]:
     """Statistics of one controller's rows (see the module docstring)."""
-    status = _col(df, "status").astype(str)
+    status = column(df, "status").astype(str)
     errors = int((status == "error").sum())
     fin = df[status != "error"]
     fstatus = status[status != "error"]
     out: dict[str, Any] = {"rows": int(len(df)), "errors": errors, "finished": int(len(fin))}
     out["status_counts"] = {str(k): int(v) for k, v in fstatus.value_counts().sort_index().items()}
     out["success"] = _rate(int((fstatus == "completed").sum()), len(fin))
-    coll = _num(fin, "collisions").fillna(0)
+    coll = numeric(fin, "collisions").fillna(0)
     out["collisions"] = {
         **_rate(int((coll > 0).sum()), len(fin)),
         "total_steps": int(coll.sum()),
-        "min_clearance_m": _q(_num(fin, "min_clearance_m"), (5, 50)),
+        "min_clearance_m": _q(numeric(fin, "min_clearance_m"), (5, 50)),
     }
-    wr, wt = _num(fin, "waypoints_reached"), _num(fin, "waypoints_total")
+    wr, wt = numeric(fin, "waypoints_reached"), numeric(fin, "waypoints_total")
     frac = (wr / wt.where(wt > 0)).dropna()
     out["waypoints_reached_fraction"] = float(frac.mean()) if len(frac) else None
-    out["time_to_goal_s"] = _q(_num(fin, "time_to_goal_s"))
+    out["time_to_goal_s"] = _q(numeric(fin, "time_to_goal_s"))
 
     act = active_fault(fin)
     faulted = fin[act & _has_detection(fin)]
-    detected = _truthy(_col(faulted, "detection_detected", False))
-    delay = _num(faulted, "detection_delay_s")[detected]
-    bound = _num(faulted, "detection_bound_s")[detected]
+    detected = truthy(column(faulted, "detection_detected", False))
+    delay = numeric(faulted, "detection_delay_s")[detected]
+    bound = numeric(faulted, "detection_bound_s")[detected]
     both = delay.notna() & bound.notna() & (bound > 0)
     ratio = (delay[both] / bound[both]).to_numpy()
     out["detection"] = {
         "faulted_rows": int(len(faulted)),
-        "inactive_fault_rows": int((_num(fin, "fault_time_s").notna() & ~act).sum()),
+        "inactive_fault_rows": int((numeric(fin, "fault_time_s").notna() & ~act).sum()),
         **{f"detected_{k}": v for k, v in _rate(int(detected.sum()), len(faulted)).items()},
         "delay_s": _q(delay),
         "ecdf": ecdf(delay),
@@ -201,8 +161,8 @@ def summarize_controller(df: pd.DataFrame, n_wheels: int) -> dict[str, Any]:
         "matrix": m.tolist(),
         "correct": _rate(correct, int(rows_f.sum())),
     }
-    fa = _num(fin, "detection_false_alarms").fillna(0)
-    onset = _num(fin, "fault_time_s")
+    fa = numeric(fin, "detection_false_alarms").fillna(0)
+    onset = numeric(fin, "fault_time_s")
     end = run_end_s(fin)
     healthy = end.where(~act, np.minimum(onset, end)).fillna(0).clip(lower=0)
     hours = float(healthy.sum()) / 3600.0
@@ -212,21 +172,22 @@ def summarize_controller(df: pd.DataFrame, n_wheels: int) -> dict[str, Any]:
         "fault_free_hours": hours,
         "per_hour": (float(fa.sum()) / hours) if hours > 0 else None,
     }
-    out["tracking_rmse_m"] = _q(_num(fin, "tracking_rmse_m"))
-    fails, falls = _num(fin, "solver_failures").fillna(0), _num(fin, "solver_fallbacks").fillna(0)
-    maxms = _num(fin, "solver_max_ms").dropna()
+    out["tracking_rmse_m"] = _q(numeric(fin, "tracking_rmse_m"))
+    fails = numeric(fin, "solver_failures").fillna(0)
+    falls = numeric(fin, "solver_fallbacks").fillna(0)
+    maxms = numeric(fin, "solver_max_ms").dropna()
     out["solver"] = {
-        "steps": int(_num(fin, "solver_steps").fillna(0).sum()),
-        "median_ms": _q(_num(fin, "solver_median_ms")),
-        "p95_ms": _q(_num(fin, "solver_p95_ms")),
+        "steps": int(numeric(fin, "solver_steps").fillna(0).sum()),
+        "median_ms": _q(numeric(fin, "solver_median_ms")),
+        "p95_ms": _q(numeric(fin, "solver_p95_ms")),
         "max_ms": float(maxms.max()) if len(maxms) else None,
         "failures": int(fails.sum()),
         "fallbacks": int(falls.sum()),
         "rows_with_failure": int((fails > 0).sum()),
         "rows_with_fallback": int((falls > 0).sum()),
     }
-    out["wall_time_s"] = {**_q(_num(fin, "wall_time_s")),
-                          "total": float(_num(fin, "wall_time_s").fillna(0).sum())}
+    out["wall_time_s"] = {**_q(numeric(fin, "wall_time_s")),
+                          "total": float(numeric(fin, "wall_time_s").fillna(0).sum())}
     return out
 
 
@@ -235,12 +196,12 @@ def summarize(df: pd.DataFrame, campaign: str | None = None) -> dict[str, Any]:
     if "controller" not in df.columns or df.empty:
         return {"campaign": campaign, "rows": 0, "runs": 0, "controllers": [],
                 "per_controller": {}}
-    nw = _num(df, "n_wheels").dropna()
+    nw = numeric(df, "n_wheels").dropna()
     if not len(nw):
-        nw = _num(df, "fault_wheel").dropna()
+        nw = numeric(df, "fault_wheel").dropna()
     n_wheels = int(nw.max()) if len(nw) else 0
     controllers = list(dict.fromkeys(df["controller"].astype(str)))
-    redraw = _num(df.drop_duplicates("run"), "redraws").fillna(0)
+    redraw = numeric(df.drop_duplicates("run"), "redraws").fillna(0)
     return {
         "campaign": campaign if campaign is not None else _first(df, "campaign"),
         "scenario": _first(df, "scenario"),
@@ -261,11 +222,11 @@ def _first(df: pd.DataFrame, col: str) -> Any:
     if col not in df.columns or df.empty:
         return None
     v = df[col].iloc[0]
-    return None if v is None or _isnan(v) else str(v)
+    return None if v is None or is_nan(v) else str(v)
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
-    if x is None or _isnan(x):
+    if x is None or is_nan(x):
         return "–"
     if isinstance(x, float):
         return f"{x:.{digits}g}"

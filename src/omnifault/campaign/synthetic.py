@@ -1,8 +1,9 @@
 """A cheap, deterministic stand-in for the simulator, for exercising campaign machinery.
 
 :func:`synthetic_run` has the run-function signature and returns an object with ``metrics``
-(every key of ``metrics.json``) and ``q_true``, computed in microseconds from the scenario, the
-controller and the seed with made-up statistics. It is not a model of the robot: use it to test
+(a :class:`~omnifault.sim.MissionMetrics`, so every key of ``metrics.json``) and ``q_true``,
+computed in microseconds from the scenario, the controller and the seed with made-up
+statistics. It is not a model of the robot: use it to test
 executors, resuming, error handling and the statistics code, or to try a cluster's plumbing
 before paying for real runs.
 """
@@ -12,16 +13,18 @@ from __future__ import annotations
 import os
 import time
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from omnifault.sim.metrics import DetectionMetrics, FaultRecord, MissionMetrics, SolverMetrics
+
 
 @dataclass
 class SyntheticResult:
-    metrics: dict[str, Any]
+    metrics: MissionMetrics
     q_true: np.ndarray
 
 
@@ -87,49 +90,46 @@ def synthetic_run(
         np.interp(s, seg, pts[:, 1]) + rng.normal(0.0, 0.02, steps),
         np.zeros(steps),
     ])
-    detection: dict[str, Any] = {
-        "detected": False, "wheel": None, "time_s": None, "delay_s": None, "bound_s": None,
-        "false_alarms": int(rng.poisson(0.05)),
-    }
+    detection = DetectionMetrics(false_alarms=int(rng.poisson(0.05)))
     if onset is not None and onset < t_end:
         bound = float(0.5 + 0.1 * n)
         delay = float(bound * (1.0 + rng.exponential(1.5)))
         detected = bool(rng.random() < 0.95) and onset + delay < t_end
         right = rng.random() < 0.9
         det_wheel = wheel if right else int(rng.integers(1, n + 1))
-        detection.update(
+        detection = replace(
+            detection,
             detected=detected,
             wheel=det_wheel if detected else None,
             time_s=onset + delay if detected else None,
             delay_s=delay if detected else None,
             bound_s=bound,
+            kind=faults[0]["kind"] if detected else None,
         )
     obstacles = scenario.get("obstacles") or []
     solve = rng.gamma(4.0, 2.0, steps)
-    metrics = {
-        "scenario": scenario["name"],
-        "seed": int(seed),
-        "controller": controller,
-        "status": status,
-        "completed": completed,
-        "waypoints_reached": reached,
-        "waypoints_total": len(wps),
-        "time_to_goal_s": t_goal,
-        "tracking_rmse_m": float(rng.gamma(2.0, 0.02)),
-        "min_clearance_m": float(rng.uniform(0.05, 0.6)) if obstacles else None,
-        "collisions": 0,
-        "faults": [
-            {"wheel": f["wheel"], "time_s": float(f["time"]), "kind": f["kind"]} for f in faults
-        ],
-        "detection": detection,
-        "solver": {
-            "steps": steps,
-            "median_ms": float(np.median(solve)),
-            "p95_ms": float(np.percentile(solve, 95)),
-            "max_ms": float(solve.max()),
-            "failures": int(rng.poisson(0.2)),
-            "fallbacks": int(rng.poisson(0.3)),
-        },
-        "wall_time_s": time.perf_counter() - t0,
-    }
+    metrics = MissionMetrics(
+        scenario=scenario["name"],
+        seed=int(seed),
+        controller=controller,
+        status=status,
+        completed=completed,
+        waypoints_reached=reached,
+        waypoints_total=len(wps),
+        time_to_goal_s=t_goal,
+        tracking_rmse_m=float(rng.gamma(2.0, 0.02)),
+        min_clearance_m=float(rng.uniform(0.05, 0.6)) if obstacles else None,
+        collisions=0,
+        faults=[FaultRecord(f["wheel"], float(f["time"]), f["kind"]) for f in faults],
+        detection=detection,
+        solver=SolverMetrics(
+            steps=steps,
+            median_ms=float(np.median(solve)),
+            p95_ms=float(np.percentile(solve, 95)),
+            max_ms=float(solve.max()),
+            failures=int(rng.poisson(0.2)),
+            fallbacks=int(rng.poisson(0.3)),
+        ),
+        wall_time_s=time.perf_counter() - t0,
+    )
     return SyntheticResult(metrics=metrics, q_true=q)

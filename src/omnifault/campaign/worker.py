@@ -8,10 +8,10 @@ Only plain data crosses the process (or network) boundary: the task is
 reused for every run it executes.
 
 A *run function* ``run_fn(scenario: dict, controller: str, seed: int)`` returns either an
-object with a ``metrics`` dict (and optionally a ``q_true`` ``(K, >=2)`` array of true poses,
-kept decimated for the trajectory figure) such as :class:`omnifault.sim.SimResult`, or the
-metrics dict itself. It must be importable by name on the workers (a module-level function or a
-:func:`functools.partial` of one).
+object with ``metrics`` (a :class:`omnifault.sim.MissionMetrics` or a dict) and optionally a
+``q_true`` ``(K, >=2)`` array of true poses, kept decimated for the trajectory figure (such as
+:class:`omnifault.sim.SimResult`), or the metrics dict itself. It must be importable by name on
+the workers (a module-level function or a :func:`functools.partial` of one).
 """
 
 from __future__ import annotations
@@ -52,8 +52,9 @@ def _simulator() -> Any:
 
 
 def run_simulation(scenario: dict[str, Any], controller: str, seed: int) -> Any:
-    """The default run function: this worker thread's :class:`~omnifault.sim.Simulator`."""
-    return _simulator().run(scenario, controller=controller, seed=seed)
+    """The default run function: this worker thread's :class:`~omnifault.sim.Simulator`
+    (with the information bound on the detection delay, which the campaign statistics use)."""
+    return _simulator().run(scenario, controller=controller, seed=seed, bound=True)
 
 
 def worker_id() -> str:
@@ -99,7 +100,9 @@ def execute_task(task: dict[str, Any], run_fn: RunFn | None = None) -> dict[str,
     }
     try:
         result = fn(task["scenario"], task["controller"], task["seed"])
-        metrics = result if isinstance(result, dict) else getattr(result, "metrics", None)
+        metrics: Any = result if isinstance(result, dict) else getattr(result, "metrics", None)
+        if hasattr(metrics, "to_dict"):
+            metrics = metrics.to_dict()
         if not isinstance(metrics, dict) or "status" not in metrics:
             raise TypeError(
                 f"the run function returned {type(result).__name__} without a metrics dict "

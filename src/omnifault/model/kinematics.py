@@ -249,8 +249,33 @@ def se2_coefficients(theta: Any) -> tuple[Any, Any]:
     return a, b
 
 
+def _se2_exp_float(q: FloatArray, xi: FloatArray, dt: float) -> FloatArray:
+    """:func:`se2_exp` for one pose and one twist in plain floats (the same operations in the
+    same order, with ``math`` instead of array functions: the plant and the controllers call it
+    every step, where the array path costs tens of microseconds)."""
+    x, y, phi = float(q[0]), float(q[1]), float(q[2])
+    vx, vy, w = float(xi[0]), float(xi[1]), float(xi[2])
+    theta = w * dt
+    if abs(theta) < SERIES_THRESHOLD:
+        a = 1.0 - theta**2 / 6.0
+        b = theta / 2.0 - theta**3 / 24.0
+    else:
+        a = math.sin(theta) / theta
+        b = 2.0 * math.sin(theta / 2.0) ** 2 / theta
+    dxb = (a * vx - b * vy) * dt
+    dyb = (b * vx + a * vy) * dt
+    c, s = math.cos(phi), math.sin(phi)
+    return np.array([x + c * dxb - s * dyb, y + s * dxb + c * dyb, phi + theta])
+
+
 def se2_exp(q: Any, xi: Any, dt: Any) -> Any:
     """Pose after moving with the constant body twist ``xi`` for ``dt`` seconds (exact)."""
+    if (
+        isinstance(q, np.ndarray) and q.shape == (3,)
+        and isinstance(xi, np.ndarray) and xi.shape == (3,)
+        and isinstance(dt, float | int)
+    ):  # fmt: skip
+        return _se2_exp_float(q, xi, float(dt))
     theta = xi[2] * dt
     a, b = se2_coefficients(theta)
     dxb = (a * xi[0] - b * xi[1]) * dt

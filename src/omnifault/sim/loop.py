@@ -1,7 +1,11 @@
-"""The closed loop: measure -> estimate/decide -> control -> plant -> log.
+"""The closed loop: measure -> controller (estimate, decide, plan) -> plant -> log.
 
-:class:`Simulator` builds the NMPC (the expensive part) once per robot geometry and controller
-settings and reuses it for every mission it runs, so a campaign worker compiles one solver.
+:class:`Simulator` is the package's only closed loop. It builds the NMPC (the expensive part)
+once per robot geometry and controller settings and reuses it for every mission it runs, so a
+campaign worker compiles one solver. What drives the robot is a
+:class:`~omnifault.sim.controllers.Controller`: one of the built-in names of
+:data:`~omnifault.sim.controllers.CONTROLLERS`, or any object with that protocol (a benchmark's
+scripted commands, another solver).
 """
 
 from __future__ import annotations
@@ -10,34 +14,36 @@ import json
 import math
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from omnifault.config import Scenario, ScenarioError, load_scenario, scenario_from_dict
-from omnifault.control import NMPC, NMPCSettings, WaypointReference
-from omnifault.estimation import DetectorSettings, FaultDetector
-from omnifault.model import FaultKind, FaultSchedule, RobotParams, fault_vectors, min_clearance
-from omnifault.model.obstacles import clearance as clearance_to
-from omnifault.sim.metrics import distance_to_polyline, rms, solver_summary
+from omnifault.control import NMPC, NMPCSettings
+from omnifault.model import FaultKind, RobotParams, fault_vectors, min_clearance
+from omnifault.sim.controllers import CONTROLLERS, Controller, NMPCController
+from omnifault.sim.metrics import (
+    DetectionMetrics,
+    FaultRecord,
+    MissionMetrics,
+    clearance_and_tracking,
+    detection_metrics,
+    rms,
+    solver_metrics,
+)
+from omnifault.sim.mission import Mission
 from omnifault.sim.plant import KinematicPlant, Plant, PoseSensor
 from omnifault.sim.result import SimResult
-
-ControllerName = Literal["fault-aware", "oracle", "unaware"]
-CONTROLLERS: tuple[str, ...] = ("fault-aware", "oracle", "unaware")
-STATUSES: tuple[str, ...] = ("completed", "timeout", "uncontrollable", "collision")
+from omnifault.sim.trace import Trace
 
 
-def _as_scenario(scenario: Scenario | dict[str, Any] | str) -> Scenario:
+def as_scenario(scenario: Scenario | dict[str, Any] | str) -> Scenario:
+    """A validated scenario from a :class:`Scenario`, a mapping, or a built-in name / path."""
     if isinstance(scenario, Scenario):
         return scenario
     if isinstance(scenario, dict):
         return scenario_from_dict(scenario)
     return load_scenario(scenario)
-
-
-def _params_key(p: RobotParams) -> tuple[Any, ...]:
-    return (p.wheel_radius, p.body_radius, p.wheel_angles, p.max_wheel_speed)
 
 
 def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
@@ -66,6 +72,10 @@ def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
     )
 
 
+def _params_key(p: RobotParams) -> tuple[Any, ...]:
+    return (p.wheel_radius, p.body_radius, p.wheel_angles, p.max_wheel_speed)
+
+
 class Simulator:
     """Runs missions; caches the compiled NMPC per geometry and settings.
 
@@ -73,14 +83,14 @@ class Simulator:
     --------
     >>> sim = Simulator()                                  # doctest: +SKIP
     >>> res = sim.run("paper", controller="fault-aware")  # doctest: +SKIP
-    >>> res.metrics["status"]                              # doctest: +SKIP
+    >>> res.metrics.status                                 # doctest: +SKIP
     'completed'
     """
 
     def __init__(self) -> None:
         self._nmpc: dict[str, NMPC] = {}
 
-    def controller_for(
+    def nmpc_for(
         self, params: RobotParams, settings: NMPCSettings, footprint_radius: float
     ) -> NMPC:
         """The compiled NMPC for this geometry and settings (built on first use)."""
@@ -94,12 +104,22 @@ class Simulator:
             self._nmpc[key] = mpc
         return mpc
 
+    def make_controller(self, name: str, mission: Mission) -> NMPCController:
+        """A built-in controller (``fault-aware``, ``oracle``, ``unaware``) for ``mission``."""
+        if name not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}; got {name!r}")
+        mpc = self.nmpc_for(mission.params, mission.nmpc, mission.footprint_radius)
+        return NMPCController(name, mpc, CONTROLLERS[name])
+
     def run(
         self,
         scenario: Scenario | dict[str, Any] | str,
-        controller: str = "fault-aware",
+        controller: str | Controller = "fault-aware",
         seed: int | None = None,
         progress: Callable[[int, int], None] | None = None,
+        *,
+        bound: bool = False,
+        stop_at_goal: bool = True,
     ) -> SimResult:
         """Run one mission.
 
@@ -107,215 +127,125 @@ class Simulator:
         ----------
         scenario : Scenario, dict or str
             A validated scenario, a scenario mapping, or a built-in name / YAML path.
-        controller : {"fault-aware", "oracle", "unaware"}
+        controller : {"fault-aware", "oracle", "unaware"} or Controller
             ``fault-aware``: detector -> estimated fault matrix -> NMPC (the paper's system);
             ``oracle``: the NMPC knows the true fault from its onset; ``unaware``: the NMPC keeps
-            the healthy model.
+            the healthy model. Any :class:`~omnifault.sim.controllers.Controller` may be given.
         seed : int, optional
             Noise seed; defaults to the scenario's ``noise.seed``.
         progress : callable, optional
             Called as ``progress(step, total_steps)`` after each step.
+        bound : bool
+            Also compute the information bound on the detection delay (``detection.bound_s``;
+            ``None`` otherwise): the earliest delay any test with the detector's threshold
+            could reach on this run's commands.
+        stop_at_goal : bool
+            End at the last waypoint (default); ``False`` holds there for the whole duration.
         """
-        if controller not in CONTROLLERS:
-            allowed = ", ".join(CONTROLLERS)
-            raise ValueError(f"controller must be one of {allowed}; got {controller!r}")
-        sc = _as_scenario(scenario)
+        sc = as_scenario(scenario)
         seed = sc.noise.seed if seed is None else int(seed)
         if seed < 0:
             raise ValueError(f"seed must be >= 0, got {seed}")
         wall0 = time.perf_counter()
+        mission = Mission.from_scenario(sc, stop_at_goal=stop_at_goal)
+        ctrl = (
+            self.make_controller(controller, mission) if isinstance(controller, str)
+            else controller
+        )  # fmt: skip
         plant_ss, sensor_ss = np.random.SeedSequence(seed).spawn(2)
-        params = sc.robot_params()
-        n = params.n_wheels
-        dt = sc.dt
-        schedule: FaultSchedule = sc.fault_schedule()
-        obstacles = sc.obstacle_list()
-        fp = sc.robot.footprint_radius
-        start = np.asarray(sc.start, dtype=float)
-        wp_xy = sc.waypoint_array()
-
         plant = make_plant(sc, np.random.default_rng(plant_ss))
         sensor = PoseSensor(sc.noise.pose_std, np.random.default_rng(sensor_ss), sc.noise.dropout)
-        est: DetectorSettings = sc.estimator
-        detector = FaultDetector(
-            params, dt, est,
-            pose_std=tuple(est.pose_std) if est.pose_std is not None else tuple(sc.noise.pose_std),
-            wheel_std=est.wheel_std if est.wheel_std is not None else sc.noise.wheel_std,
+        plant.reset(mission.start)
+        z = sensor.measure(mission.start)
+        ctrl.reset(mission, z)
+        trace = Trace.allocate(
+            mission.steps, mission.n_wheels, len(ctrl.hypotheses), mission.nmpc.horizon + 1
+        )  # the plan's room is counted against the memory limit before the run starts
+        status, k_end, time_to_goal, q_end = self._loop(
+            mission, ctrl, plant, sensor, trace, z, progress
         )
-        mpc = self.controller_for(params, sc.controller, fp)
-        mpc.reset()
-        mpc.set_obstacles(obstacles)
-        ref = WaypointReference(
-            np.asarray(sc.waypoints, dtype=float), start, sc.controller,
-            tolerance=sc.waypoint_tolerance,
-        )
-
-        K = int(math.ceil(sc.duration / dt - 1e-9))
-        H = len(detector.hypotheses)
-        Np1 = sc.controller.horizon + 1
-        log_t = np.zeros(K)
-        log_q = np.zeros((K, 3))
-        log_qe = np.zeros((K, 3))
-        log_u = np.zeros((K, n))
-        log_ua = np.zeros((K, n))
-        log_p = np.zeros((K, H))
-        log_mode = np.zeros(K, dtype=np.int64)
-        log_gamma = np.ones((K, n))
-        log_ms = np.zeros(K)
-        log_status: list[str] = []
-        log_pred = np.zeros((K, Np1, 3))
-        log_wp = np.zeros(K, dtype=np.int64)
-        log_kind: list[str] = []
-
-        plant.reset(start)
-        q = start.copy()
-        z = sensor.measure(q)
-        detector.reset(z if z is not None else start)
-        # slot j keeps the meaning "wheel j failed" all run long (after a decision: failed in
-        # addition to the decided wheel), so the initial labels name the columns
-        labels = list(detector.hypotheses)
-        u_prev = np.zeros(n)
-        status = "timeout"
-        time_to_goal: float | None = None
-        k_end = K
-        out = None
-        for k in range(K):
-            t = k * dt
-            out = detector.step(u_prev, z) if k > 0 else detector.output()
-            x_hat = np.asarray(out.x_hat, dtype=float)
-            if controller == "fault-aware":
-                gamma, offset = np.asarray(out.gamma_hat), np.asarray(out.offset_hat)
-                uncontrollable = out.status == "uncontrollable"
-            elif controller == "oracle":
-                active = schedule.active(t)
-                gamma, offset = fault_vectors(active, n)
-                # as the NMPC and the detector: two or more failed wheels cannot be steered
-                uncontrollable = len(schedule.failed_wheels(t)) >= 2
-            else:
-                gamma, offset = np.ones(n), np.zeros(n)
-                uncontrollable = False
-            r = ref.update(x_hat)
-            if ref.done:
-                status = "completed"
-                time_to_goal = t
-                k_end = k
-                break
-            if uncontrollable:
-                u = np.zeros(n)
-                info_status, solve_ms, pred = "uncontrollable", 0.0, np.repeat(x_hat[None], Np1, 0)
-            else:
-                u, info = mpc.make_step(x_hat, r, gamma, offset)
-                info_status, solve_ms, pred = info.status, info.solve_time_s * 1e3, info.predicted
-            log_t[k], log_q[k], log_qe[k] = t, q, x_hat
-            log_u[k], log_p[k], log_gamma[k] = u, out.probabilities, gamma
-            log_mode[k] = -1 if out.status == "uncontrollable" else out.decided_mode
-            log_ms[k], log_pred[k], log_wp[k] = solve_ms, pred, ref.index
-            log_status.append(info_status)
-            log_kind.append(out.kind or "" if out.decision is not None else "")
-            if uncontrollable:
-                # the robot is stopped and stays stopped: the mission cannot go on
-                status = "uncontrollable"
-                log_ua[k] = 0.0
-                k_end = k + 1
-                break
-            q = plant.step(u, t)
-            log_ua[k] = plant.last_omega_actual
-            z = sensor.measure(q)
-            u_prev = np.asarray(u, dtype=float)
-            if progress is not None:
-                progress(k + 1, K)
-        else:
-            k_end = K
-
-        sl = slice(0, k_end)
-        t_arr, q_arr = log_t[sl], log_q[sl]
-        if obstacles and k_end:
-            clear = np.min(clearance_to(q_arr, obstacles, fp), axis=1)
-        else:
-            clear = np.full(k_end, np.nan)
-        polyline = np.vstack([start[:2], wp_xy])
-        track = distance_to_polyline(q_arr, polyline) if k_end else np.zeros(0)
-        collisions = int(np.sum(clear < 0)) if obstacles else 0
-        if collisions and status != "uncontrollable":
-            status = "collision"
-        metrics = self._metrics(
-            sc, controller, seed, status, ref, time_to_goal, track, q_arr, obstacles, fp,
-            collisions, schedule, detector, log_ms[sl], log_status, wall0,
-            None if out is None else out.kind,
-        )
-        return SimResult(
-            scenario_name=sc.name, controller=controller, seed=seed, status=status,
-            params=params, footprint_radius=fp, start=start, waypoints=wp_xy,
-            obstacles=obstacles, faults=list(schedule.faults), dt=dt,
-            t=t_arr, q_true=q_arr, q_est=log_qe[sl], omega_cmd=log_u[sl],
-            omega_actual=log_ua[sl], probs=log_p[sl], hypotheses=labels,
-            decided_mode=log_mode[sl], model_gamma=log_gamma[sl], solve_ms=log_ms[sl],
-            solver_status=log_status, clearance=clear, tracking_error=track,
-            predicted=log_pred[sl], waypoint_index=log_wp[sl], metrics=metrics,
-            scenario=sc.model_dump(mode="json"), decided_kind=log_kind,
+        return self._result(
+            sc, mission, ctrl, seed, status, trace.truncated(k_end), q_end, time_to_goal, bound,
+            wall0,
         )
 
     @staticmethod
-    def _metrics(
-        sc: Scenario, controller: str, seed: int, status: str, ref: WaypointReference,
-        time_to_goal: float | None, track: np.ndarray, q: np.ndarray, obstacles: list[Any],
-        fp: float, collisions: int, schedule: FaultSchedule, detector: FaultDetector,
-        solve_ms: np.ndarray, statuses: list[str], wall0: float, final_kind: str | None,
-    ) -> dict[str, Any]:
-        faults = [
-            {"wheel": f.wheel, "time_s": f.time, "kind": f.kind.value} for f in schedule.faults
-        ]
-        onset = schedule.faults[0].time if schedule.faults else None
-        decisions = list(detector.decisions)
-        first = decisions[0] if decisions else None
-        false_alarms = sum(1 for d in decisions if onset is None or d.time_s < onset - 1e-9)
-        true_first = [d for d in decisions if onset is not None and d.time_s >= onset - 1e-9]
-        detected = bool(true_first)
-        det_time = true_first[0].time_s if detected else None
-        bound = None
-        if onset is not None:
-            f0 = schedule.faults[0]
-            if f0.kind is not FaultKind.FREE:
-                # a free-spinning wheel has no kinematic model to bound against
-                g0, o0 = fault_vectors([f0], len(sc.robot.wheel_angles_deg))
-                b = detector.information_bound_s(f0.wheel, onset, gamma=g0, offset=o0)
-                bound = None if b is None or not math.isfinite(b) else float(b)
-        if controller == "oracle" and onset is not None:
-            # the oracle fixes the failed wheel's command to 0 from the onset, so the detector
-            # never sees it turn: detection is not applicable (null), false alarms still count
-            detection: dict[str, Any] = {
-                "detected": None, "wheel": None, "time_s": None, "delay_s": None,
-                "bound_s": None, "false_alarms": int(false_alarms), "kind": None,
-            }
-        else:
-            detection = {
-                "detected": detected,
-                "wheel": true_first[0].wheel if detected else (first.wheel if first else None),
-                "time_s": det_time,
-                "delay_s": (det_time - onset) if det_time is not None and onset is not None
-                else None,
-                "bound_s": bound,
-                "false_alarms": int(false_alarms),
-                # the fault model the detector ended with (locked, stuck, partial, free)
-                "kind": final_kind if detected else None,
-            }
-        return {
-            "scenario": sc.name,
-            "seed": seed,
-            "controller": controller,
-            "status": status,
-            "completed": status == "completed",
-            "waypoints_reached": int(ref.reached),
-            "waypoints_total": len(sc.waypoints),
-            "time_to_goal_s": time_to_goal,
-            "tracking_rmse_m": rms(track),
-            "min_clearance_m": min_clearance(q, obstacles, fp) if len(q) else None,
-            "collisions": collisions,
-            "faults": faults,
-            "detection": detection,
-            "solver": solver_summary(solve_ms, statuses),
-            "wall_time_s": time.perf_counter() - wall0,
-        }
+    def _loop(
+        mission: Mission, ctrl: Controller, plant: Plant, sensor: PoseSensor, trace: Trace,
+        z: Any, progress: Callable[[int, int], None] | None,
+    ) -> tuple[str, int, float | None, np.ndarray]:
+        """Step the mission; return ``(status, steps logged, time to goal, final true pose)``."""
+        K, dt = mission.steps, mission.dt
+        q = np.array(mission.start, dtype=float)
+        t_goal: float | None = None
+        for k in range(K):
+            t = k * dt
+            s = ctrl.step(t, z)
+            if s.done and t_goal is None:
+                t_goal = t
+                if mission.stop_at_goal:
+                    return "completed", k, t, q
+            trace.record(k, t, q, s)
+            if s.stop:
+                trace.omega_actual[k] = 0.0
+                return "uncontrollable", k + 1, None, q
+            q = plant.step(s.u, t)
+            trace.omega_actual[k] = plant.last_omega_actual
+            z = sensor.measure(q)
+            if progress is not None:
+                progress(k + 1, K)
+        # the controller sees where the last command took the robot
+        if ctrl.step(K * dt, z, plan=False).done and t_goal is None:
+            t_goal = K * dt
+        return ("completed" if t_goal is not None else "timeout"), K, t_goal, q
+
+    @staticmethod
+    def _result(
+        sc: Scenario, mission: Mission, ctrl: Controller, seed: int, status: str, tr: Trace,
+        q_end: np.ndarray, time_to_goal: float | None, bound: bool, wall0: float,
+    ) -> SimResult:
+        clear, track = clearance_and_tracking(tr.q_true, mission)
+        collisions = int(np.sum(clear < 0)) if mission.obstacles else 0
+        if collisions and status != "uncontrollable":
+            status = "collision"
+        metrics = MissionMetrics(
+            scenario=sc.name, seed=seed, controller=ctrl.name, status=status,
+            completed=status == "completed", waypoints_reached=ctrl.waypoints_reached,
+            waypoints_total=len(mission.waypoints), time_to_goal_s=time_to_goal,
+            tracking_rmse_m=rms(track),
+            min_clearance_m=(
+                min_clearance(tr.q_true, list(mission.obstacles), mission.footprint_radius)
+                if len(tr.q_true) else None
+            ),
+            collisions=collisions,
+            faults=[FaultRecord(f.wheel, f.time, f.kind.value) for f in mission.faults.faults],
+            detection=_detection(mission, ctrl, bound),
+            solver=solver_metrics(tr.solve_ms, tr.solver_status),
+        )  # fmt: skip
+        metrics = metrics.replace(wall_time_s=time.perf_counter() - wall0)
+        return SimResult(
+            mission=mission, controller=ctrl.name, seed=seed, status=status,
+            hypotheses=list(ctrl.hypotheses), clearance=clear, tracking_error=track,
+            q_end=np.array(q_end, dtype=float), metrics=metrics, scenario=sc.model_dump(mode="json"), **tr.columns(),
+        )
+
+
+def _detection(mission: Mission, ctrl: Controller, bound: bool) -> DetectionMetrics:
+    det = ctrl.detector
+    faults = mission.faults.faults
+    if det is None:
+        return DetectionMetrics(detected=None)
+    bound_s = None
+    if bound and faults and ctrl.scores_detection and faults[0].kind is not FaultKind.FREE:
+        # a free-spinning wheel has no kinematic model to bound against
+        f0 = faults[0]
+        g0, o0 = fault_vectors([f0], mission.n_wheels)
+        b = det.information_bound_s(f0.wheel, f0.time, gamma=g0, offset=o0)
+        bound_s = None if b is None or not math.isfinite(b) else float(b)
+    return detection_metrics(
+        det.decisions, faults, applicable=ctrl.scores_detection, kind=det.output().kind,
+        bound_s=bound_s,
+    )
 
 
 _DEFAULT = Simulator()
@@ -325,6 +255,7 @@ def run_scenario(
     scenario: Scenario | dict[str, Any] | str,
     controller: str = "fault-aware",
     seed: int | None = None,
+    bound: bool = False,
 ) -> SimResult:
     """Run one mission with a process-wide :class:`Simulator` (solver built once)."""
-    return _DEFAULT.run(scenario, controller=controller, seed=seed)
+    return _DEFAULT.run(scenario, controller=controller, seed=seed, bound=bound)

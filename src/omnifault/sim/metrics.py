@@ -1,14 +1,126 @@
-"""Mission metrics computed from a run's arrays."""
+"""Mission metrics: typed records of ``metrics.json`` and how they are computed from a run.
+
+:class:`MissionMetrics` (with :class:`DetectionMetrics`, :class:`SolverMetrics` and
+:class:`FaultRecord`) is what ``metrics.json`` holds, key for key: ``to_dict()`` writes it and
+``from_dict()`` reads it back. Detection is scored by the one scorer of the package,
+:func:`omnifault.estimation.score_detection`.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from omnifault.estimation import FaultDecision, score_detection
+from omnifault.model import Fault, clearance
+from omnifault.sim.mission import Mission
+
 FloatArray = NDArray[np.float64]
+
+#: Mission statuses.
+STATUSES: tuple[str, ...] = ("completed", "timeout", "uncontrollable", "collision")
+
+
+@dataclass(frozen=True)
+class FaultRecord:
+    """A true fault: wheel (1-based), onset [s], kind."""
+
+    wheel: int
+    time_s: float
+    kind: str
+
+
+@dataclass(frozen=True)
+class DetectionMetrics:
+    """How the detector did on the first fault.
+
+    ``detected`` is ``None`` (and so are the other fields but ``false_alarms``) when detection
+    does not apply to the controller (the oracle); ``bound_s`` is ``None`` unless the
+    information bound was asked for (and there is a fault with a kinematic model to bound).
+    """
+
+    detected: bool | None = False
+    wheel: int | None = None
+    time_s: float | None = None
+    delay_s: float | None = None
+    bound_s: float | None = None
+    false_alarms: int = 0
+    kind: str | None = None
+
+
+@dataclass(frozen=True)
+class SolverMetrics:
+    """Solve times [ms] of the steps whose planner ran, and the failures and fallbacks."""
+
+    steps: int = 0
+    median_ms: float | None = None
+    p95_ms: float | None = None
+    max_ms: float | None = None
+    failures: int = 0
+    fallbacks: int = 0
+
+
+@dataclass(frozen=True)
+class MissionMetrics:
+    """``metrics.json`` of one run."""
+
+    scenario: str
+    seed: int
+    controller: str
+    status: str
+    completed: bool
+    waypoints_reached: int
+    waypoints_total: int
+    time_to_goal_s: float | None
+    tracking_rmse_m: float
+    min_clearance_m: float | None
+    collisions: int
+    faults: list[FaultRecord] = field(default_factory=list)
+    detection: DetectionMetrics = field(default_factory=DetectionMetrics)
+    solver: SolverMetrics = field(default_factory=SolverMetrics)
+    wall_time_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``metrics.json`` mapping (keys in file order)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> MissionMetrics:
+        """Read a ``metrics.json`` mapping back (unknown keys are an error)."""
+        d = dict(d)
+        d["faults"] = [FaultRecord(**f) for f in d.get("faults") or []]
+        d["detection"] = DetectionMetrics(**(d.get("detection") or {}))
+        d["solver"] = SolverMetrics(**(d.get("solver") or {}))
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> MissionMetrics:
+        return dataclasses.replace(self, **changes)
+
+
+def solver_metrics(solve_ms: ArrayLike, statuses: Sequence[str]) -> SolverMetrics:
+    """Solve-time statistics of the steps whose planner ran (not ``done``/``uncontrollable``
+    /``skipped``/``scripted``)."""
+    ms = np.asarray(solve_ms, dtype=float)
+    idle = ("skipped", "uncontrollable", "done", "scripted")
+    ran = np.array([s not in idle for s in statuses], dtype=bool)
+    ms = ms[ran] if ran.size else ms[:0]
+    failures = sum(s == "failed" for s in statuses)
+    fallbacks = sum(s == "fallback" for s in statuses)
+    if ms.size == 0:
+        return SolverMetrics(failures=failures, fallbacks=fallbacks)
+    return SolverMetrics(
+        steps=int(ms.size),
+        median_ms=float(np.median(ms)),
+        p95_ms=float(np.percentile(ms, 95)),
+        max_ms=float(np.max(ms)),
+        failures=int(failures),
+        fallbacks=int(fallbacks),
+    )
 
 
 def distance_to_polyline(points: ArrayLike, polyline: ArrayLike) -> FloatArray:
@@ -26,24 +138,6 @@ def distance_to_polyline(points: ArrayLike, polyline: ArrayLike) -> FloatArray:
     return np.min(np.linalg.norm(pts[:, None, :] - closest, axis=2), axis=1)
 
 
-def solver_summary(solve_ms: ArrayLike, statuses: Sequence[str]) -> dict[str, Any]:
-    """``{steps, median_ms, p95_ms, max_ms, failures, fallbacks}`` of the solves that ran."""
-    ms = np.asarray(solve_ms, dtype=float)
-    ran = np.array([s not in ("skipped", "uncontrollable") for s in statuses], dtype=bool)
-    ms = ms[ran] if ran.size else ms
-    if ms.size == 0:
-        return {"steps": 0, "median_ms": None, "p95_ms": None, "max_ms": None,
-                "failures": 0, "fallbacks": 0}
-    return {
-        "steps": int(ms.size),
-        "median_ms": float(np.median(ms)),
-        "p95_ms": float(np.percentile(ms, 95)),
-        "max_ms": float(np.max(ms)),
-        "failures": int(sum(s == "failed" for s in statuses)),
-        "fallbacks": int(sum(s == "fallback" for s in statuses)),
-    }
-
-
 def rms(values: ArrayLike) -> float:
     v = np.asarray(values, dtype=float)
     return float(np.sqrt(np.mean(v**2))) if v.size else float("nan")
@@ -59,3 +153,45 @@ def format_value(v: Any, digits: int = 2, missing: str = "–") -> str:
     if isinstance(v, float):
         return f"{v:.{digits}f}"
     return str(v)
+
+
+def clearance_and_tracking(q: ArrayLike, mission: Mission) -> tuple[FloatArray, FloatArray]:
+    """Per step: smallest clearance to any obstacle [m] (NaN without obstacles) and distance to
+    the reference polyline [m]."""
+    qa = np.asarray(q, dtype=float).reshape(-1, 3)
+    K = qa.shape[0]
+    obstacles = list(mission.obstacles)
+    if obstacles and K:
+        clear = np.min(clearance(qa, obstacles, mission.footprint_radius), axis=1)
+    else:
+        clear = np.full(K, np.nan)
+    track = distance_to_polyline(qa, mission.path) if K else np.zeros(0)
+    return clear, track
+
+
+def detection_metrics(
+    decisions: Sequence[FaultDecision],
+    faults: Sequence[Fault],
+    *,
+    applicable: bool = True,
+    kind: str | None = None,
+    bound_s: float | None = None,
+) -> DetectionMetrics:
+    """Score the detector's ``decisions`` against the true ``faults`` of the run.
+
+    ``applicable=False`` (the oracle) reports detection as not applicable (``None``) but still
+    counts false alarms; ``kind`` is the fault model the detector ended with.
+    """
+    score = score_detection(decisions, faults)
+    if not applicable and faults:
+        return DetectionMetrics(detected=None, false_alarms=score.false_alarms)
+    first = decisions[0] if decisions else None
+    return DetectionMetrics(
+        detected=score.detected,
+        wheel=score.wheel if score.detected else (first.wheel if first else None),
+        time_s=score.time_s,
+        delay_s=score.delay_s,
+        bound_s=bound_s,
+        false_alarms=score.false_alarms,
+        kind=kind if score.detected else None,
+    )

@@ -285,8 +285,8 @@ class MujocoPlant:
     params : RobotParams
         True geometry (wheel radius, body radius, wheel angles, speed limit).
     faults : FaultSchedule
-        True faults with onset times; a fault is applied from the first step starting at or
-        after its onset.
+        True faults with onset times; a fault is applied from the first physics step starting
+        at or after its onset (also within a control period).
     dt : float
         Control period [s]: each :meth:`step` advances the physics by exactly ``dt``.
     settings : MujocoSettings, optional
@@ -457,19 +457,22 @@ class MujocoPlant:
             raise ValueError(f"t must be a finite time [s], got {t}")
         wmax = self.params.max_wheel_speed
         cmd = np.clip(cmd, -wmax, wmax)
-        active = self.faults.active(t)
-        if active != self._active:
-            self._apply_faults(active)
-        ref = self._gain * cmd + self._offset
+        noise = None
         if self.wheel_std > 0:
             assert self.rng is not None
             noise = self.rng.normal(0.0, self.wheel_std, self.n_wheels)
-            ref = ref + noise * self._driven
         d = self.data
-        d.ctrl[self._act] = ref
         angle0 = d.qpos[self._wheel_qpos].copy()
         bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
-        mujoco.mj_step(self.model, d, self.substeps)
+        for t0, steps in self._segments(t):
+            active = self.faults.active(t0)
+            if active != self._active:
+                self._apply_faults(active)
+            ref = self._gain * cmd + self._offset
+            if noise is not None:
+                ref = ref + noise * self._driven
+            d.ctrl[self._act] = ref
+            mujoco.mj_step(self.model, d, steps)
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != bad or not np.all(
             np.isfinite(d.qpos)
         ):
@@ -482,6 +485,18 @@ class MujocoPlant:
         # unwrap: the base turns far less than pi per control period
         self._phi += math.remainder(yaw - self._phi, 2.0 * math.pi)
         return np.array([d.qpos[0], d.qpos[1], self._phi])
+
+    def _segments(self, t: float) -> list[tuple[float, int]]:
+        """``(start time, physics steps)`` of the parts of the period ``[t, t + dt)`` between
+        fault onsets: a fault acts from the first physics step at or after its onset."""
+        h = self.dt / self.substeps
+        cuts = sorted({
+            math.ceil((f.time - t) / h - 1e-9)
+            for f in self.faults.faults
+            if t + 1e-12 < f.time < t + self.dt - 1e-12
+        } - {0, self.substeps})
+        bounds = [0, *cuts, self.substeps]
+        return [(t + a * h, b - a) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
     # -- diagnostics --------------------------------------------------------------------------
 

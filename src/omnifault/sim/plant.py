@@ -5,7 +5,8 @@ figures work unchanged whichever plant is used:
 
 * ``reset(q0)`` places the robot at pose ``q0``;
 * ``step(omega_cmd, t)`` holds the commanded wheel speeds for one period ``dt`` starting at time
-  ``t`` (faults active at ``t`` applied) and returns the true pose after it;
+  ``t`` and returns the true pose after it; a fault acts from its onset (a period containing an
+  onset is integrated in two parts);
 * ``last_omega_actual`` holds the wheel speeds the wheels really turned at over that step.
 """
 
@@ -85,22 +86,43 @@ class KinematicPlant:
     def step(self, omega_cmd: ArrayLike, t: float) -> FloatArray:
         cmd = np.clip(np.asarray(omega_cmd, dtype=float), -self.params.max_wheel_speed,
                       self.params.max_wheel_speed)
-        if self.motor_tau > 0:
-            a = np.exp(-self.dt / self.motor_tau)
-            mean = cmd + (self._motor - cmd) * (1 - a) * self.motor_tau / self.dt
-            self._motor = cmd + (self._motor - cmd) * a
-            driven = mean
-        else:
-            driven = cmd
-        gamma, offset = self.faults.vectors(t)
-        actual = gamma * driven + offset
-        if self.wheel_std > 0:
-            noise = self.rng.normal(0.0, self.wheel_std, self.n_wheels)
-            # a locked or stuck wheel does not jitter: its speed is set by the fault
-            actual = actual + noise * (gamma > 0)
-        self.last_omega_actual = actual
-        self.q = np.asarray(step_exact(self.params, self.q, actual, self.dt), dtype=float)
+        noise = (
+            self.rng.normal(0.0, self.wheel_std, self.n_wheels) if self.wheel_std > 0 else None
+        )
+        q = self.q
+        actual_sum = np.zeros(self.n_wheels)
+        for t0, h in self._segments(t):
+            driven = self._drive(cmd, h)
+            gamma, offset = self.faults.vectors(t0)
+            actual = gamma * driven + offset
+            if noise is not None:
+                # a locked or stuck wheel does not jitter: its speed is set by the fault
+                actual = actual + noise * (gamma > 0)
+            q = np.asarray(step_exact(self.params, q, actual, h), dtype=float)
+            actual_sum += actual * h
+        self.last_omega_actual = actual if h == self.dt else actual_sum / self.dt
+        self.q = q
         return self.q.copy()
+
+    def _segments(self, t: float) -> list[tuple[float, float]]:
+        """``(start, length)`` of the parts of ``[t, t + dt)`` between fault onsets: a fault
+        acts from its onset, also in the middle of a control period."""
+        inside = [
+            f.time for f in self.faults.faults if t + 1e-12 < f.time < t + self.dt - 1e-12
+        ]
+        if not inside:
+            return [(t, self.dt)]
+        cuts = [t, *sorted(set(inside)), t + self.dt]
+        return [(a, b - a) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+
+    def _drive(self, cmd: FloatArray, h: float) -> FloatArray:
+        """Mean wheel speed over ``h`` seconds under the command (exact first-order lag)."""
+        if self.motor_tau <= 0:
+            return cmd
+        a = np.exp(-h / self.motor_tau)
+        mean = cmd + (self._motor - cmd) * (1 - a) * self.motor_tau / h
+        self._motor = cmd + (self._motor - cmd) * a
+        return mean
 
 
 class PoseSensor:

@@ -12,6 +12,8 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from omnifault.model import Fault, Obstacle, RobotParams
+from omnifault.sim.metrics import MissionMetrics
+from omnifault.sim.mission import Mission
 
 FloatArray = NDArray[np.float64]
 
@@ -24,8 +26,10 @@ TIMING_FIELDS: tuple[str, ...] = (
 TIMING_COLUMNS: tuple[str, ...] = ("solve_ms",)
 
 
-def without_timings(metrics: dict[str, Any]) -> dict[str, Any]:
+def without_timings(metrics: dict[str, Any] | MissionMetrics) -> dict[str, Any]:
     """A copy of ``metrics`` without :data:`TIMING_FIELDS`, for reproducibility checks."""
+    if isinstance(metrics, MissionMetrics):
+        metrics = metrics.to_dict()
     out = json.loads(json.dumps(metrics))
     for path in TIMING_FIELDS:
         *head, last = path.split(".")
@@ -45,66 +49,145 @@ class SimResult:
 
     Attributes
     ----------
-    scenario_name, controller, seed, status
+    mission : Mission
+        What was run (the controller's model of the robot, waypoints, obstacles, true faults).
+    controller, seed, status
         Identification and outcome (``completed | timeout | uncontrollable | collision``).
-    params, footprint_radius, start, waypoints, obstacles, faults, dt
-        The mission (true geometry of the controller's model).
     t : (K,) time [s]
     q_true, q_est : (K, 3) true and estimated pose
     omega_cmd, omega_actual : (K, n) commanded and actual wheel speeds [rad/s]
     probs : (K, H) mode probabilities of the detector (``hypotheses`` labels them: slot j is
         "wheel j failed"; after a decision, failed in addition to the decided wheel)
     decided_mode : (K,) int, 0 healthy, j = wheel j failed, -1 uncontrollable
-    model_gamma : (K, n) fault matrix diagonal the controller used
-    solve_ms : (K,) solve time [ms]; ``solver_status`` (K,) its status strings
-    clearance : (K,) smallest clearance to any obstacle [m] (NaN without obstacles)
-    tracking_error : (K,) distance to the reference polyline [m]
-    predicted : (K, N+1, 3) the controller's predicted horizon at each step
-    waypoint_index : (K,) index of the waypoint being tracked
     decided_kind : (K,) fault model the detector holds for the decided wheel ("" while healthy;
         locked, stuck, partial or free)
-    metrics : the ``metrics.json`` dictionary
+    model_gamma : (K, n) fault matrix diagonal the controller used
+    solve_ms : (K,) solve time [ms]; ``solver_status`` (K,) its status strings
+    predicted : (K, N+1, 3) the controller's predicted horizon at each step (NaN where none)
+    reference : (K, 3) the reference pose one step ahead (NaN where none)
+    waypoint_index : (K,) index of the waypoint being tracked
+    clearance : (K,) smallest clearance to any obstacle [m] (NaN without obstacles)
+    tracking_error : (K,) distance to the reference polyline [m]
+    q_end : (3,) true pose when the run ended (after the last command)
+    metrics : MissionMetrics
+        What ``metrics.json`` holds.
+    scenario : dict
+        The validated scenario (as in its file).
     """
 
-    scenario_name: str
+    mission: Mission
     controller: str
     seed: int
     status: str
-    params: RobotParams
-    footprint_radius: float
-    start: FloatArray
-    waypoints: FloatArray
-    obstacles: list[Obstacle]
-    faults: list[Fault]
-    dt: float
     t: FloatArray
     q_true: FloatArray
     q_est: FloatArray
     omega_cmd: FloatArray
     omega_actual: FloatArray
     probs: FloatArray
-    hypotheses: list[str]
     decided_mode: NDArray[np.int64]
     model_gamma: FloatArray
     solve_ms: FloatArray
+    predicted: FloatArray
+    reference: FloatArray
+    waypoint_index: NDArray[np.int64]
     solver_status: list[str]
+    decided_kind: list[str]
+    hypotheses: list[str]
     clearance: FloatArray
     tracking_error: FloatArray
-    predicted: FloatArray
-    waypoint_index: NDArray[np.int64]
-    metrics: dict[str, Any] = field(default_factory=dict)
+    q_end: FloatArray
+    metrics: MissionMetrics
     scenario: dict[str, Any] = field(default_factory=dict)
-    decided_kind: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.check()
+
+    # ---------------------------------------------------------------- the mission
+    @property
+    def scenario_name(self) -> str:
+        return self.mission.name
+
+    @property
+    def params(self) -> RobotParams:
+        return self.mission.params
+
+    @property
+    def footprint_radius(self) -> float:
+        return self.mission.footprint_radius
+
+    @property
+    def start(self) -> FloatArray:
+        return self.mission.start
+
+    @property
+    def waypoints(self) -> FloatArray:
+        return self.mission.waypoints
+
+    @property
+    def obstacles(self) -> list[Obstacle]:
+        return list(self.mission.obstacles)
+
+    @property
+    def faults(self) -> list[Fault]:
+        return list(self.mission.faults.faults)
+
+    @property
+    def dt(self) -> float:
+        return self.mission.dt
 
     @property
     def detection_time_s(self) -> float | None:
-        det = self.metrics.get("detection") or {}
-        return det.get("time_s") if det.get("detected") else None
+        det = self.metrics.detection
+        return det.time_s if det.detected else None
 
     @property
     def n_steps(self) -> int:
         return int(self.t.shape[0])
 
+    # ---------------------------------------------------------------- invariants
+    def check(self) -> None:
+        """Refuse arrays that do not fit together, naming the field (``ValueError``)."""
+        t = np.asarray(self.t)
+        if t.ndim != 1:
+            raise ValueError(f"SimResult.t must be a 1-D array, got shape {t.shape}")
+        K = t.shape[0]
+        if not np.all(np.isfinite(t)):
+            raise ValueError("SimResult.t must be finite")
+        if K > 1 and np.any(np.diff(t) <= 0):
+            raise ValueError("SimResult.t must be strictly increasing")
+        n = self.params.n_wheels
+        for name, cols in (("q_true", 3), ("q_est", 3), ("omega_cmd", n), ("omega_actual", n),
+                           ("model_gamma", n), ("reference", 3)):  # fmt: skip
+            v = np.asarray(getattr(self, name))
+            if v.shape != (K, cols):
+                raise _shape_error(name, v, f"({K}, {cols})")
+        for name in ("decided_mode", "clearance", "tracking_error", "solve_ms",
+                     "waypoint_index"):  # fmt: skip
+            v = np.asarray(getattr(self, name))
+            if v.shape != (K,):
+                raise _shape_error(name, v, f"({K},)")
+        for name in ("solver_status", "decided_kind"):
+            if len(getattr(self, name)) != K:
+                raise ValueError(f"SimResult.{name} must have {K} entries, got "
+                                 f"{len(getattr(self, name))}")  # fmt: skip
+        probs = np.asarray(self.probs)
+        if probs.ndim != 2 or probs.shape[0] != K:
+            raise _shape_error("probs", probs, f"({K}, H)")
+        if probs.shape[1] != len(self.hypotheses):
+            raise ValueError(
+                f"SimResult.hypotheses has {len(self.hypotheses)} labels but probs has "
+                f"{probs.shape[1]} columns"
+            )
+        pred = np.asarray(self.predicted)
+        if pred.ndim != 3 or pred.shape[0] != K or pred.shape[2] != 3:
+            raise _shape_error("predicted", pred, f"({K}, N+1, 3)")
+        q = np.asarray(self.q_true)
+        if not np.all(np.isfinite(q)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(q), axis=1))[0])
+            raise ValueError(f"SimResult.q_true has non-finite values (first at step {bad})")
+
+    # ---------------------------------------------------------------- output
     def to_pandas(self) -> pd.DataFrame:
         """One row per step (the columns of ``trajectory.csv``)."""
         cols: dict[str, Any] = {"t": self.t}
@@ -120,39 +203,33 @@ class SimResult:
         for h, label in enumerate(self.hypotheses):
             cols[f"p_{_slug(label)}"] = self.probs[:, h]
         cols["decided_mode"] = self.decided_mode
-        if len(self.decided_kind) == self.n_steps:
-            cols["decided_kind"] = self.decided_kind
+        cols["decided_kind"] = self.decided_kind
         for j in range(n):
             cols[f"gamma_model_{j + 1}"] = self.model_gamma[:, j]
         cols["waypoint_index"] = self.waypoint_index
+        for i, name in enumerate(("ref_x", "ref_y", "ref_phi")):
+            cols[name] = self.reference[:, i]
         cols["solve_ms"] = self.solve_ms
         cols["solver_status"] = self.solver_status
         cols["clearance_m"] = self.clearance
         cols["tracking_error_m"] = self.tracking_error
         return pd.DataFrame(cols)
 
-    def save(
-        self,
-        out_dir: str | Path,
-        figures: bool = True,
-        fmt: str = "png",
-        animate: bool = False,
-    ) -> list[Path]:
-        """Write ``metrics.json``, ``trajectory.csv`` and (optionally) figures; return the paths."""
+    def save(self, out_dir: str | Path) -> list[Path]:
+        """Write ``metrics.json`` and ``trajectory.csv`` into ``out_dir``; return the paths.
+
+        Figures are drawn by :func:`omnifault.viz.save_figures`.
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         written = [out / "metrics.json", out / "trajectory.csv"]
-        written[0].write_text(json.dumps(self.metrics, indent=2, sort_keys=False) + "\n")
+        written[0].write_text(json.dumps(self.metrics.to_dict(), indent=2) + "\n")
         self.to_pandas().to_csv(written[1], index=False, float_format="%.9g")
-        if figures:
-            from omnifault.viz import save_figures
-
-            written += save_figures(self, out, fmt=fmt)
-        if animate:
-            from omnifault.viz import animate as make_animation
-
-            written += make_animation(self, out)
         return written
+
+
+def _shape_error(name: str, value: Any, expected: str) -> ValueError:
+    return ValueError(f"SimResult.{name} must have shape {expected}, got {np.shape(value)}")
 
 
 def _slug(label: str) -> str:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Iterator
 from contextlib import nullcontext
@@ -146,15 +145,15 @@ def fault_events(result: SimResult) -> list[Event]:
 
 
 def detection_event(result: SimResult) -> Event | None:
-    """The detector's decision, from ``metrics['detection']``.
+    """The detector's decision, from ``metrics.detection``.
 
-    When the metrics carry no ``detection`` entry at all, the first step whose ``decided_mode``
-    is not 0 is used; when they say ``detected: false`` there is no event.
+    When detection does not apply (``detected`` is ``None``, the oracle), the first step whose
+    ``decided_mode`` is not 0 is used; when it says ``detected: false`` there is no event.
     """
-    det = result.metrics.get("detection")
+    det = result.metrics.detection
     time: float | None
     wheel: int | None
-    if det is None:
+    if det.detected is None:
         nonzero = np.flatnonzero(np.asarray(result.decided_mode) != 0)
         if nonzero.size == 0:
             return None
@@ -163,11 +162,10 @@ def detection_event(result: SimResult) -> Event | None:
         mode = int(result.decided_mode[k])
         wheel = mode if mode > 0 else None
     else:
-        if not det.get("detected") or det.get("time_s") is None:
+        if not det.detected or det.time_s is None:
             return None
-        time = float(det["time_s"])
-        wheel = det.get("wheel")
-        wheel = int(wheel) if wheel is not None else None
+        time = float(det.time_s)
+        wheel = int(det.wheel) if det.wheel is not None else None
     what = f"wheel {wheel}" if wheel is not None else "fault"
     return Event(
         time=time,
@@ -221,46 +219,12 @@ def reference_path(result: SimResult) -> NDArray[np.float64]:
     return np.vstack([start[None, :], wps[:, :2]])
 
 
-def _shape_error(name: str, value: Any, expected: str) -> ValueError:
-    return ValueError(f"SimResult.{name} must have shape {expected}, got {np.shape(value)}")
-
-
 def check_result(result: SimResult) -> None:
-    """Refuse a result whose arrays cannot be drawn, naming the field."""
-    t = np.asarray(result.t)
-    if t.ndim != 1 or t.shape[0] < 1:
-        raise ValueError(f"SimResult.t must be a non-empty 1-D array, got shape {t.shape}")
-    K = t.shape[0]
-    if not np.all(np.isfinite(t)):
-        raise ValueError("SimResult.t must be finite")
-    if K > 1 and np.any(np.diff(t) <= 0):
-        raise ValueError("SimResult.t must be strictly increasing")
-    n = result.params.n_wheels
-    for name, cols in (("q_true", 3), ("q_est", 3), ("omega_cmd", n), ("omega_actual", n)):
-        v = np.asarray(getattr(result, name))
-        if v.shape != (K, cols):
-            raise _shape_error(name, v, f"({K}, {cols})")
-    for name in ("decided_mode", "clearance", "tracking_error"):
-        v = np.asarray(getattr(result, name))
-        if v.shape != (K,):
-            raise _shape_error(name, v, f"({K},)")
-    probs = np.asarray(result.probs)
-    if probs.ndim != 2 or probs.shape[0] != K:
-        raise _shape_error("probs", probs, f"({K}, H)")
-    if probs.shape[1] != len(result.hypotheses):
-        raise ValueError(
-            f"SimResult.hypotheses has {len(result.hypotheses)} labels but probs has "
-            f"{probs.shape[1]} columns"
-        )
-    q = np.asarray(result.q_true)
-    if not np.all(np.isfinite(q)):
-        bad = int(np.flatnonzero(~np.all(np.isfinite(q), axis=1))[0])
-        raise ValueError(f"SimResult.q_true has non-finite values (first at step {bad})")
-    wps = np.asarray(result.waypoints, dtype=float)
-    if wps.ndim != 2 or wps.shape[1] not in (2, 3):
-        raise _shape_error("waypoints", wps, "(M, 2) or (M, 3)")
-    if not (isinstance(result.dt, int | float) and math.isfinite(result.dt) and result.dt > 0):
-        raise ValueError(f"SimResult.dt must be a finite number > 0 s, got {result.dt!r}")
+    """Refuse a result that cannot be drawn, naming the field (its own invariants, and at least
+    one step)."""
+    result.check()
+    if result.n_steps < 1:
+        raise ValueError("SimResult has no steps to draw (the mission ended at its start)")
 
 
 def predicted_horizon(result: SimResult, k: int) -> NDArray[np.float64] | None:

@@ -24,7 +24,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
-from omnifault.campaign.summary import _col, _num, _truthy, active_fault
+from omnifault.sim.table import active_fault, column, numeric, truthy
 from omnifault.viz._common import (
     FAULT_COLOR,
     HEALTHY_COLOR,
@@ -95,7 +95,7 @@ def plot_delay_ecdf(df: pd.DataFrame, ax: Axes | None = None) -> Axes:
         act = sub[active_fault(sub)]
         if act.empty or "detection_delay_s" not in act.columns:
             continue
-        det = _truthy(_col(act, "detection_detected", False))
+        det = truthy(column(act, "detection_detected", False))
         d = np.sort(pd.to_numeric(act["detection_delay_s"], errors="coerce")[det].dropna())
         n = len(act)
         if d.size == 0:
@@ -143,8 +143,8 @@ def success_table(
     ``wheels[i]``, column ``j`` the onsets in ``[edges[j], edges[j + 1])`` (last bin closed).
     """
     fin = _finished(df)
-    w = _num(fin, "fault_wheel")
-    t = _num(fin, "fault_time_s")
+    w = numeric(fin, "fault_wheel")
+    t = numeric(fin, "fault_time_s")
     ok = w.notna() & t.notna()
     fin, w, t = fin[ok], w[ok].astype(int), t[ok].to_numpy(dtype=float)
     wheels = sorted(set(w.tolist()))

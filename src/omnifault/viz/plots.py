@@ -358,7 +358,7 @@ def _mark_waypoints_reached(ax: Axes, result: SimResult, labels: bool) -> None:
 
 
 def _rmse(result: SimResult) -> float | None:
-    v = result.metrics.get("tracking_rmse_m")
+    v = result.metrics.tracking_rmse_m
     if isinstance(v, int | float) and math.isfinite(v):
         return float(v)
     e = np.asarray(result.tracking_error, dtype=float)
@@ -468,10 +468,7 @@ def _comparison_labels(results: Sequence[SimResult]) -> list[str]:
     for i, r in enumerate(results):
         text = ", ".join(keys[k][i] for k in varying)
         m = r.metrics
-        reached, total = m.get("waypoints_reached"), m.get("waypoints_total")
-        extra = r.status
-        if reached is not None and total is not None:
-            extra += f", {reached}/{total} wp"
+        extra = f"{r.status}, {m.waypoints_reached}/{m.waypoints_total} wp"
         labels.append(f"{text} ({extra})")
     return labels
 

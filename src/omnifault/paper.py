@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from omnifault.config import load_scenario, with_overrides
-from omnifault.sim.loop import CONTROLLERS, Simulator
+from omnifault.sim import CONTROLLERS, SimResult, Simulator
 from omnifault.sim.metrics import format_value as _fmt
-from omnifault.sim.result import SimResult
+from omnifault.viz import save_comparison, save_figures
 
 PAPER_DELAY_S = 5.0  # the paper's Sec. V: fault at t = 10 s, identified at t = 15 s
 PAPER_SCENARIOS = ("paper", "paper-obstacles")
@@ -32,25 +32,25 @@ class PaperReport:
 
 def _row(scenario: str, mode: int, res: SimResult) -> dict[str, Any]:
     m = res.metrics
-    det, sol = m["detection"], m["solver"]
+    det, sol = m.detection, m.solver
     return {
         "scenario": scenario,
         "mode": mode,
         "controller": res.controller,
-        "status": m["status"],
-        "waypoints": f"{m['waypoints_reached']}/{m['waypoints_total']}",
-        "time_to_goal_s": m["time_to_goal_s"],
-        "detected_wheel": det["wheel"] if det["detected"] else None,
-        "delay_s": det["delay_s"],
-        "bound_s": det["bound_s"],
-        "false_alarms": det["false_alarms"],
-        "tracking_rmse_m": m["tracking_rmse_m"],
-        "min_clearance_m": m["min_clearance_m"],
-        "collisions": m["collisions"],
-        "solve_median_ms": sol["median_ms"],
-        "solve_p95_ms": sol["p95_ms"],
-        "solve_max_ms": sol["max_ms"],
-        "failures": sol["failures"],
+        "status": m.status,
+        "waypoints": f"{m.waypoints_reached}/{m.waypoints_total}",
+        "time_to_goal_s": m.time_to_goal_s,
+        "detected_wheel": det.wheel if det.detected else None,
+        "delay_s": det.delay_s,
+        "bound_s": det.bound_s,
+        "false_alarms": det.false_alarms,
+        "tracking_rmse_m": m.tracking_rmse_m,
+        "min_clearance_m": m.min_clearance_m,
+        "collisions": m.collisions,
+        "solve_median_ms": sol.median_ms,
+        "solve_p95_ms": sol.p95_ms,
+        "solve_max_ms": sol.max_ms,
+        "failures": sol.failures,
     }
 
 
@@ -120,22 +120,20 @@ def reproduce_paper(
             )
             results = []
             for ctrl in CONTROLLERS:
-                res = sim.run(sc, controller=ctrl)
+                res = sim.run(sc, controller=ctrl, bound=True)
                 run_dir = out / name / f"mode{mode}" / ctrl
-                report.files += res.save(run_dir, figures=figures, fmt=fmt)
+                report.files += res.save(run_dir)
+                if figures:
+                    report.files += save_figures(res, run_dir, fmt=fmt)
                 report.rows.append(_row(name, mode, res))
                 results.append(res)
                 if on_run is not None:
                     on_run(name, mode, ctrl, res)
             if figures:
-                from omnifault.viz import save_comparison
-
                 mode_dir = out / name / f"mode{mode}"
                 report.files.append(save_comparison(results, mode_dir / f"comparison.{fmt}"))
                 mode_results.append(results[0])
         if figures:
-            from omnifault.viz import save_comparison
-
             # the paper's Fig. 5 a-d: wheel speeds of the fault-aware robot, one panel per mode
             report.files.append(save_comparison(
                 mode_results, out / name / f"wheel_speeds_by_mode.{fmt}", wheel_speeds=True
