@@ -70,7 +70,7 @@ def test_invalid_scenario_file_names_the_field(tmp_path: Path) -> None:
 
 
 def test_reproduce_paper_report(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    import omnifault.sim.paper as paper
+    import omnifault.paper as paper
 
     monkeypatch.setattr(paper, "PAPER_SCENARIOS", ("paper",))
     res = runner.invoke(app, ["reproduce-paper", "--out", str(tmp_path), "--no-plots"])

@@ -11,14 +11,18 @@ import pandas as pd
 import pytest
 
 from omnifault.config import list_scenarios, load_scenario, with_overrides
-from omnifault.sim import Simulator
+from omnifault.sim import MissionMetrics, Simulator
 from omnifault.sim.result import TIMING_COLUMNS, without_timings
+from omnifault.viz import save_figures
 
-METRIC_KEYS = {
+#: the keys of metrics.json, in file order
+METRIC_KEYS = [
     "scenario", "seed", "controller", "status", "completed", "waypoints_reached",
     "waypoints_total", "time_to_goal_s", "tracking_rmse_m", "min_clearance_m", "collisions",
     "faults", "detection", "solver", "wall_time_s",
-}
+]
+DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind"]
+SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks"]
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +40,8 @@ def _strip_wall(m: dict[str, Any]) -> dict[str, Any]:
 @pytest.mark.parametrize("name", list_scenarios())
 def test_builtin_scenarios_complete_or_stop_safely(sim: Simulator, name: str) -> None:
     res = sim.run(name, controller="fault-aware")
-    m = res.metrics
-    assert set(m) >= METRIC_KEYS
+    m = res.metrics.to_dict()
+    assert list(m) == METRIC_KEYS
     assert m["collisions"] == 0
     assert m["solver"]["failures"] == 0
     if name == "double-fault":
@@ -59,8 +63,8 @@ def test_builtin_scenarios_complete_or_stop_safely(sim: Simulator, name: str) ->
 @pytest.mark.parametrize("mode", [1, 2, 3])
 def test_fault_aware_completes_each_mode_and_beats_unaware(sim: Simulator, mode: int) -> None:
     sc = with_overrides(load_scenario("paper"), faults=[f"{mode}@10"])
-    aware = sim.run(sc, controller="fault-aware").metrics
-    oracle = sim.run(sc, controller="oracle").metrics
+    aware = sim.run(sc, controller="fault-aware").metrics.to_dict()
+    oracle = sim.run(sc, controller="oracle").metrics.to_dict()
     assert aware["status"] == "completed" and oracle["status"] == "completed"
     assert aware["detection"]["wheel"] == mode
     assert aware["detection"]["delay_s"] < 1.0
@@ -70,8 +74,8 @@ def test_unaware_measurably_worse(sim: Simulator) -> None:
     worse = []
     for mode in (1, 2, 3):
         sc = with_overrides(load_scenario("paper-obstacles"), faults=[f"{mode}@10"])
-        a = sim.run(sc, controller="fault-aware").metrics
-        u = sim.run(sc, controller="unaware").metrics
+        a = sim.run(sc, controller="fault-aware").metrics.to_dict()
+        u = sim.run(sc, controller="unaware").metrics.to_dict()
         worse.append(
             u["status"] != "completed"
             or u["tracking_rmse_m"] > 1.2 * a["tracking_rmse_m"]
@@ -85,11 +89,11 @@ def test_same_seed_same_metrics_and_other_seed_differs(sim: Simulator, tmp_path:
     r1 = sim.run(sc, seed=3)
     r2 = Simulator().run(sc, seed=3)
     r3 = sim.run(sc, seed=4)
-    assert _strip_wall(r1.metrics) == _strip_wall(r2.metrics)
+    assert _strip_wall(r1.metrics.to_dict()) == _strip_wall(r2.metrics.to_dict())
     np.testing.assert_array_equal(r1.q_true, r2.q_true)
     assert not np.array_equal(r1.q_true, r3.q_true)
-    r1.save(tmp_path / "a", figures=False)
-    r2.save(tmp_path / "b", figures=False)
+    r1.save(tmp_path / "a")
+    r2.save(tmp_path / "b")
     a = json.loads((tmp_path / "a" / "metrics.json").read_text())
     b = json.loads((tmp_path / "b" / "metrics.json").read_text())
     assert _strip_wall(a) == _strip_wall(b)
@@ -99,16 +103,21 @@ def test_same_seed_same_metrics_and_other_seed_differs(sim: Simulator, tmp_path:
 
 
 def test_result_files_and_columns(sim: Simulator, tmp_path: Path) -> None:
-    res = sim.run("fault-before-obstacle")
-    files = res.save(tmp_path, figures=True)
-    names = {f.name for f in files}
-    assert {"metrics.json", "trajectory.csv", "trajectory.png", "wheel_speeds.png"} <= names
+    res = sim.run("fault-before-obstacle", bound=True)
+    files = res.save(tmp_path)
+    assert [f.name for f in files] == ["metrics.json", "trajectory.csv"]
+    figures = save_figures(res, tmp_path)
+    assert {"trajectory.png", "wheel_speeds.png"} <= {f.name for f in figures}
     df = pd.read_csv(tmp_path / "trajectory.csv")
     for col in ("t", "x", "y", "phi", "x_est", "omega_cmd_1", "omega_actual_3", "decided_mode",
                 "solve_ms", "clearance_m", "p_healthy"):
         assert col in df.columns, col
     assert len(df) == res.n_steps
     m = json.loads((tmp_path / "metrics.json").read_text())
+    assert list(m) == METRIC_KEYS
+    assert list(m["detection"]) == DETECTION_KEYS and list(m["solver"]) == SOLVER_KEYS
+    assert MissionMetrics.from_dict(m) == res.metrics
+    assert m["detection"]["bound_s"] is not None
     assert m["min_clearance_m"] == pytest.approx(float(np.nanmin(res.clearance)))
     assert m["min_clearance_m"] > 0
     # the locked wheel's actual speed is zero after onset
@@ -129,7 +138,7 @@ def test_unknown_controller_refused(sim: Simulator) -> None:
 
 
 def test_oracle_detection_is_not_applicable(sim: Simulator) -> None:
-    m = sim.run("paper", controller="oracle").metrics
+    m = sim.run("paper", controller="oracle").metrics.to_dict()
     assert m["status"] == "completed"
     assert m["detection"]["detected"] is None and m["detection"]["delay_s"] is None
     assert m["detection"]["false_alarms"] == 0

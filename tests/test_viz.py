@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import matplotlib.colors
@@ -11,8 +12,15 @@ import pytest
 from matplotlib.colors import to_rgb
 from PIL import Image, ImageSequence
 
-from omnifault.model import Fault, Obstacle, RobotParams, clearance, inverse_kinematics
-from omnifault.sim.result import SimResult
+from omnifault.model import (
+    Fault,
+    FaultSchedule,
+    Obstacle,
+    RobotParams,
+    clearance,
+    inverse_kinematics,
+)
+from omnifault.sim import DetectionMetrics, FaultRecord, Mission, MissionMetrics, SimResult
 from omnifault.viz import (
     FrameRenderer,
     animate,
@@ -103,38 +111,34 @@ def make_result(
     tracking = np.abs(0.02 * np.sin(0.7 * t)) + 0.005
     predicted = np.stack([q[np.minimum(np.arange(k, k + horizon + 1), K - 1)] for k in range(K)])
     waypoint_index = np.minimum(seg, len(waypoints) - 1).astype(np.int64)
-    detection = {
-        "detected": detect_time is not None and fault_wheel is not None,
-        "wheel": fault_wheel if detect_time is not None else None,
-        "time_s": detect_time if fault_wheel is not None else None,
-        "delay_s": (detect_time - fault_time) if (detect_time and fault_wheel) else None,
-        "bound_s": 6.0,
-        "false_alarms": 0,
-    }
-    metrics = {
-        "scenario": "square",
-        "seed": seed,
-        "controller": controller,
-        "status": "completed",
-        "completed": True,
-        "waypoints_reached": 4,
-        "waypoints_total": 4,
-        "tracking_rmse_m": float(np.sqrt(np.mean(tracking**2))),
-        "min_clearance_m": float(np.nanmin(clear)) if obs else None,
-        "detection": detection,
-    }
+    detected = detect_time is not None and fault_wheel is not None
+    detection = DetectionMetrics(
+        detected=detected,
+        wheel=fault_wheel if detected else None,
+        time_s=detect_time if detected else None,
+        delay_s=(detect_time - fault_time) if detected and detect_time is not None else None,
+        bound_s=6.0,
+        kind="locked" if detected else None,
+    )
+    metrics = MissionMetrics(
+        scenario="square", seed=seed, controller=controller, status="completed",
+        completed=True, waypoints_reached=4, waypoints_total=4, time_to_goal_s=duration,
+        tracking_rmse_m=float(np.sqrt(np.mean(tracking**2))),
+        min_clearance_m=float(np.nanmin(clear)) if obs else None, collisions=0,
+        faults=[FaultRecord(f.wheel, f.time, f.kind.value) for f in faults],
+        detection=detection,
+    )
+    mission = Mission(
+        name="square", params=params, dt=dt, steps=K, start=start, waypoints=waypoints,
+        tolerance=0.1, obstacles=tuple(obs), footprint_radius=fp,
+        faults=FaultSchedule(faults, n_wheels=n_wheels),
+    )
+    kinds = ["locked" if m > 0 else "" for m in decided]
     return SimResult(
-        scenario_name="square",
+        mission=mission,
         controller=controller,
         seed=seed,
         status="completed",
-        params=params,
-        footprint_radius=fp,
-        start=start,
-        waypoints=waypoints,
-        obstacles=obs,
-        faults=faults,
-        dt=dt,
         t=t,
         q_true=q,
         q_est=q + 0.01 * rng.standard_normal(q.shape),
@@ -143,13 +147,16 @@ def make_result(
         probs=probs,
         hypotheses=hyps,
         decided_mode=decided,
+        decided_kind=kinds,
         model_gamma=model_gamma,
         solve_ms=np.full(K, 5.0),
-        solver_status=["Solve_Succeeded"] * K,
+        solver_status=["converged"] * K,
         clearance=clear,
         tracking_error=tracking,
         predicted=predicted,
+        reference=q,
         waypoint_index=waypoint_index,
+        q_end=q[-1].copy(),
         metrics=metrics,
         scenario={"waypoint_tolerance": 0.1},
     )
@@ -351,7 +358,7 @@ def test_comparison_of_controllers(tmp_path):
     with pytest.raises(ValueError, match=r"path must end in one of \.png, \.svg, \.pdf"):
         save_comparison(runs, tmp_path / "cmp.jpg")
     other = make_result(duration=20.0)
-    other.waypoints = other.waypoints + 1.0
+    other = replace(other, mission=replace(other.mission, waypoints=other.waypoints + 1.0))
     with pytest.raises(ValueError, match=r"results\[1\].*other waypoints"):
         plot_comparison([runs[0], other])
     with pytest.raises(ValueError, match="at least one"):
@@ -380,11 +387,11 @@ def test_events_and_runs():
     assert ev.time == 10.0 and ev.wheel == 3 and res.t[ev.step] == pytest.approx(10.0)
     det = detection_event(res)
     assert det is not None and det.wheel == 3 and res.t[det.step] == pytest.approx(12.0)
-    # without a detection entry the first non-healthy decided step is used
-    res.metrics = {k: v for k, v in res.metrics.items() if k != "detection"}
+    # where detection does not apply (the oracle) the first non-healthy decided step is used
+    res.metrics = res.metrics.replace(detection=DetectionMetrics(detected=None))
     det2 = detection_event(res)
     assert det2 is not None and det2.step == det.step
-    res.metrics["detection"] = {"detected": False, "time_s": None}
+    res.metrics = res.metrics.replace(detection=DetectionMetrics(detected=False))
     assert detection_event(res) is None
     assert list(mode_runs(np.array([0, 0, 3, 3, 3, -1]))) == [(0, 2, 0), (2, 5, 3), (5, 6, -1)]
 
