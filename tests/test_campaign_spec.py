@@ -224,8 +224,10 @@ def test_invalid_file_and_yaml(tmp_path):
 def test_relative_scenario_path_is_relative_to_the_campaign_file(tmp_path):
     sub = tmp_path / "studies"
     sub.mkdir()
-    (sub / "short.yaml").write_text(load_scenario("paper").model_copy(
-        update={"name": "short", "duration": 5.0}).to_yaml())
+    short = load_scenario("paper").model_dump(mode="json")
+    short.update(name="short", duration=5.0)
+    short["faults"][0]["time"] = 1.5  # a fault must come before the end of the mission
+    (sub / "short.yaml").write_text(scenario_from_dict(short).to_yaml())
     (sub / "c.yaml").write_text(
         "name: rel\nscenario: short.yaml\nruns: 2\nvary:\n  faults[0].time: {uniform: [1, 2]}\n"
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -74,9 +75,9 @@ def _mutate(path: str, value: Any) -> dict[str, Any]:
         ("start", [0.0, float("inf"), 0.0], "start"),
         ("start", [0.0, 0.0], "start"),
         ("faults.0.wheel", 4, "out of range"),
-        ("faults.0.wheel", 0, "faults.0.wheel"),
-        ("faults.0.kind", "melted", "faults.0.kind"),
-        ("faults.0.time", -1.0, "faults.0.time"),
+        ("faults.0.wheel", 0, "faults[0].wheel"),
+        ("faults.0.kind", "melted", "faults[0].kind"),
+        ("faults.0.time", -1.0, "faults[0].time"),
         ("robot.wheel_radius", -0.05, "robot.wheel_radius"),
         ("robot.wheel_angles_deg", [0, 0, 0], "rank-deficient"),
         ("noise.pose_std", [0.01, 0.01], "pose_std"),
@@ -89,7 +90,7 @@ def _mutate(path: str, value: Any) -> dict[str, Any]:
     ],
 )
 def test_invalid_field_refused_with_name(path: str, value: Any, expect: str) -> None:
-    with pytest.raises(ScenarioError, match=expect):
+    with pytest.raises(ScenarioError, match=re.escape(expect)):
         scenario_from_dict(_mutate(path, value))
 
 

@@ -54,18 +54,15 @@ def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
     )
     if sc.plant.type == "mujoco":
         try:
-            from omnifault.sim.mujoco_plant import MujocoPlant, MujocoSettings
+            from omnifault.sim.mujoco_plant import MujocoPlant
         except ImportError as err:  # pragma: no cover - depends on the optional extra
             raise ScenarioError(
                 f"plant: mujoco needs the 'mujoco' extra (pip install omnifault[mujoco]): {err}"
             ) from None
-        settings = MujocoSettings.model_validate(sc.plant.mujoco)
         return MujocoPlant(
-            true_params, sc.fault_schedule(), sc.dt, settings=settings, rng=rng,
+            true_params, sc.fault_schedule(), sc.dt, settings=sc.plant.mujoco_settings(), rng=rng,
             wheel_std=sc.noise.wheel_std,
         )
-    if sc.plant.mujoco:
-        raise ScenarioError("plant.mujoco settings are given but plant.type is 'kinematic'")
     return KinematicPlant(
         true_params, sc.fault_schedule(), sc.dt, rng, wheel_std=sc.noise.wheel_std,
         motor_tau=sc.plant.motor_tau,
@@ -226,7 +223,8 @@ class Simulator:
         return SimResult(
             mission=mission, controller=ctrl.name, seed=seed, status=status,
             hypotheses=list(ctrl.hypotheses), clearance=clear, tracking_error=track,
-            q_end=np.array(q_end, dtype=float), metrics=metrics, scenario=sc.model_dump(mode="json"), **tr.columns(),
+            q_end=np.array(q_end, dtype=float), metrics=metrics,
+            scenario=sc.model_dump(mode="json"), **tr.columns(),
         )
 
 

@@ -68,136 +68,17 @@ Faults (:class:`omnifault.model.Fault`)
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import mujoco
 import numpy as np
-import pydantic
 from numpy.typing import ArrayLike, NDArray
 
+from omnifault.config.plant import MujocoSettings
 from omnifault.model import Fault, FaultKind, FaultSchedule, RobotParams
 
 FloatArray = NDArray[np.float64]
 
-_Pos = pydantic.PositiveFloat
-_NonNeg = pydantic.NonNegativeFloat
-
-
-class MujocoSettings(pydantic.BaseModel):
-    """Physical and numerical settings of :class:`MujocoPlant` (all defaulted, SI units).
-
-    Embedded in a scenario file as ``plant: {type: mujoco, mujoco: {...}}``; unknown keys are
-    refused.
-
-    Parameters
-    ----------
-    timestep : float
-        Physics step [s] requested; the plant uses ``dt / round(dt / timestep)`` so that an
-        integer number of physics steps spans each control period.
-    chassis_mass : float
-        Chassis mass [kg] (wheels excluded).
-    chassis_inertia : list of 3 float or None
-        Diagonal chassis inertia ``[Ixx, Iyy, Izz]`` [kg m^2] about its centre; ``None`` for a
-        uniform disc of radius ``body_radius`` and height ``chassis_height``.
-    chassis_height : float
-        Disc height [m] used for the default inertia.
-    wheel_mass : float
-        Mass of each wheel [kg]; its inertia is that of a uniform disc of radius ``r``.
-    wheel_half_width : float
-        Half length [m] of the capsule segment along the axle. The plane-capsule collider puts
-        one contact at each end; a short segment keeps the two from fighting each other when
-        the base turns (at 2 mm they carry opposite traction forces of several newtons).
-    wheel_armature : float
-        Rotor inertia reflected to the wheel axle [kg m^2] (joint armature), added to the
-        wheel's own; it stays coupled when the motor is dead. The default is about a
-        3e-6 kg m^2 rotor behind an 18:1 gearbox.
-    wheel_damping : float
-        Viscous bearing damping of each wheel joint [N m s/rad]; acts also on a free wheel.
-    kv : float
-        Velocity-servo gain [N m s/rad]: torque ``kv (omega_ref - omega)``.
-    torque_limit : float
-        Motor torque limit [N m] (the actuator force range is ``+-torque_limit``).
-    friction_rolling : float
-        Coulomb coefficient along the wheel's rolling direction.
-    friction_lateral : float
-        Coulomb coefficient along the axle (the passive rollers); must not exceed
-        ``friction_rolling``.
-    cone : "elliptic" or "pyramidal"
-        Friction cone (see the module notes: elliptic is far better for the anisotropic pairs).
-    solver : "Newton", "CG" or "PGS"
-        MuJoCo constraint solver.
-    iterations : int
-        Maximum solver iterations per physics step.
-    tolerance : float
-        Solver tolerance.
-    noslip_iterations : int
-        Iterations of MuJoCo's no-slip post-solver (0 = off).
-    solref : list of 2 float
-        Contact ``[timeconst [s], dampratio]``; ``timeconst`` must be at least twice the
-        physics step.
-    solimp : list of 5 float
-        Contact impedance ``[dmin, dmax, width [m], midpoint, power]``.
-    brake_timeconst : float or None
-        Time constant [s] of the brake that holds a locked wheel (a stiff equality constraint
-        on the joint angle); ``None`` for the stiffest MuJoCo allows, twice the physics step.
-    gravity : float
-        Gravitational acceleration [m/s^2].
-    """
-
-    model_config = pydantic.ConfigDict(extra="forbid", frozen=True)
-
-    timestep: _Pos = 0.0025
-    chassis_mass: _Pos = 3.0
-    chassis_inertia: tuple[_Pos, _Pos, _Pos] | None = None
-    chassis_height: _Pos = 0.08
-    wheel_mass: _Pos = 0.2
-    wheel_half_width: _Pos = 1e-4
-    wheel_armature: _NonNeg = 1e-3
-    wheel_damping: _NonNeg = 0.001
-    kv: _Pos = 0.5
-    torque_limit: _Pos = 1.0
-    friction_rolling: _Pos = 1.0
-    friction_lateral: _Pos = 0.01
-    cone: Literal["elliptic", "pyramidal"] = "elliptic"
-    solver: Literal["Newton", "CG", "PGS"] = "Newton"
-    iterations: pydantic.PositiveInt = 100
-    tolerance: _Pos = 1e-8
-    noslip_iterations: pydantic.NonNegativeInt = 0
-    solref: tuple[_Pos, pydantic.PositiveFloat] = (0.02, 1.0)
-    solimp: tuple[float, float, _Pos, float, _Pos] = (0.9, 0.95, 0.001, 0.5, 2.0)
-    brake_timeconst: _Pos | None = None
-    gravity: _Pos = 9.81
-
-    @pydantic.field_validator("timestep")
-    @classmethod
-    def _timestep_small(cls, v: float) -> float:
-        if v > 0.02:
-            raise ValueError(f"timestep must be <= 0.02 s for stable contacts, got {v}")
-        return v
-
-    @pydantic.field_validator("solimp")
-    @classmethod
-    def _solimp_range(
-        cls, v: tuple[float, float, float, float, float]
-    ) -> tuple[float, float, float, float, float]:
-        dmin, dmax, _, mid, _ = v
-        if not (0 < dmin < 1 and 0 < dmax < 1):
-            raise ValueError(f"solimp dmin and dmax must lie in (0, 1), got {dmin} and {dmax}")
-        if not 0 < mid < 1:
-            raise ValueError(f"solimp midpoint must lie in (0, 1), got {mid}")
-        return v
-
-    @pydantic.field_validator("friction_lateral")
-    @classmethod
-    def _lateral_below_rolling(cls, v: float, info: pydantic.ValidationInfo) -> float:
-        rolling = info.data.get("friction_rolling")
-        if rolling is not None and v > rolling:
-            raise ValueError(
-                f"friction_lateral ({v}) must not exceed friction_rolling ({rolling}): the "
-                "rollers must slide more easily than the wheel rolls"
-            )
-        return v
-
+__all__ = ["MujocoPlant", "MujocoSettings", "build_mjcf", "physics_substeps"]
 
 def _f(x: float) -> str:
     return repr(float(x))

@@ -1,0 +1,245 @@
+"""The scenario model (pydantic; unknown fields, NaN, infinities and coercions are refused).
+
+A scenario is a YAML mapping whose field names are the public format::
+
+    name: paper
+    robot: {wheel_radius: 0.05, body_radius: 0.20, wheel_angles_deg: [0, 120, 240],
+            max_wheel_speed: 20.0, footprint_radius: 0.25}
+    dt: 0.1
+    duration: 60.0
+    start: [0.0, 0.0, 0.0]
+    waypoints: [[2, 0], [4, 2], [2, 4], [0, 4], [0, 2]]
+    waypoint_tolerance: 0.10
+    obstacles: [{x: 2.0, y: 2.0, radius: 0.4}]
+    faults: [{wheel: 3, time: 10.0, kind: locked}]
+    noise: {pose_std: [0.01, 0.01, 0.01], wheel_std: 0.05, seed: 0}
+    controller: {...}   # omnifault.control.NMPCSettings
+    estimator: {...}    # omnifault.estimation.DetectorSettings
+    plant: kinematic    # or {type: mujoco, ...}
+
+Use :func:`load_scenario` (a built-in name or a path) and :func:`list_scenarios`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from pydantic import (
+    Field,
+    field_validator,
+    model_validator,
+)
+
+from omnifault.config.plant import PlantConfig
+from omnifault.config.types import Strict
+from omnifault.control import NMPCSettings
+from omnifault.estimation import DetectorSettings
+from omnifault.model import Fault, FaultKind, FaultSchedule, Obstacle, RobotParams
+
+#: Limits that keep a scenario's cost bounded and known before it runs (a file beyond them is
+#: refused when it is loaded, in well under a second).
+MAX_WAYPOINTS = 10_000
+MAX_OBSTACLES = 10_000
+MAX_FAULTS = 64
+MAX_STEPS = 200_000  # duration / dt: 5.5 h at 10 Hz, about 0.2 GB of per-step logs
+MAX_COORDINATE_M = 1.0e6  # |x|, |y| of poses, waypoints and obstacles
+
+
+class RobotConfig(Strict):
+    """Geometry and wheel-speed limit of the base (physically plausible ranges)."""
+
+    wheel_radius: float = Field(0.05, gt=0, le=2.0, description="wheel radius r [m]")
+    body_radius: float = Field(
+        0.20, ge=0.01, le=20.0, description="centre to wheel contact L [m]"
+    )
+    wheel_angles_deg: list[float] = Field(
+        default_factory=lambda: [0.0, 120.0, 240.0], min_length=3, max_length=16,
+        description="wheel mounting angles [deg]",
+    )
+    max_wheel_speed: float = Field(
+        20.0, gt=0, le=1.0e4, description="wheel speed bound [rad/s]"
+    )
+    footprint_radius: float = Field(
+        0.25, ge=0, le=50.0, description="radius of the robot's outline [m]"
+    )
+
+    @field_validator("wheel_angles_deg")
+    @classmethod
+    def _angles(cls, v: list[float]) -> list[float]:
+        for i, a in enumerate(v):
+            if abs(a) > 3600.0:
+                raise ValueError(f"wheel_angles_deg[{i}] = {a} is not an angle in degrees")
+        return v
+
+    @model_validator(mode="after")
+    def _geometry(self) -> RobotConfig:
+        self.to_params()
+        return self
+
+    def to_params(self) -> RobotParams:
+        return RobotParams.from_degrees(
+            self.wheel_angles_deg,
+            wheel_radius=self.wheel_radius,
+            body_radius=self.body_radius,
+            max_wheel_speed=self.max_wheel_speed,
+        )
+
+
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
+
+
+class ObstacleConfig(Strict):
+    x: Coordinate
+    y: Coordinate
+    radius: float = Field(gt=0, le=1.0e4)
+
+    def to_obstacle(self) -> Obstacle:
+        return Obstacle(self.x, self.y, self.radius)
+
+
+class FaultConfig(Strict):
+    wheel: int = Field(ge=1, description="failed wheel, 1-based")
+    time: float = Field(ge=0, description="onset [s]")
+    kind: FaultKind = Field(FaultKind.LOCKED, strict=False)
+    value: float | None = Field(None, description="stuck speed [rad/s] (kind: stuck)")
+    gamma: float | None = Field(None, description="remaining effectiveness (kind: partial)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> FaultConfig:
+        self.to_fault()
+        return self
+
+    def to_fault(self) -> Fault:
+        return Fault(self.wheel, self.time, self.kind, self.value, self.gamma)
+
+
+class NoiseConfig(Strict):
+    pose_std: list[float] = Field(default_factory=lambda: [0.01, 0.01, 0.01])
+    wheel_std: float = Field(0.05, ge=0, le=100.0, description="wheel-speed noise [rad/s]")
+    seed: int = Field(0, ge=0, lt=2**63)
+    dropout: float = Field(0.0, ge=0, lt=1, description="probability a pose sample is lost")
+
+    @field_validator("pose_std")
+    @classmethod
+    def _pose_std(cls, v: list[float]) -> list[float]:
+        if len(v) != 3 or any(s < 0 or s > 100.0 for s in v):
+            raise ValueError("must be 3 values in [0, 100] [m, m, rad]")
+        return v
+
+
+class Scenario(Strict):
+    name: str = Field(min_length=1, max_length=200)
+    description: str = Field("", max_length=10_000)
+    robot: RobotConfig = Field(default_factory=lambda: RobotConfig())
+    dt: float = Field(0.1, gt=0, le=1.0, description="control and sensing period [s]")
+    duration: float = Field(60.0, gt=0, description="[s]; ends early at the last waypoint")
+    start: list[Coordinate] = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    waypoints: list[list[Coordinate]] = Field(min_length=1, max_length=MAX_WAYPOINTS)
+    waypoint_tolerance: float = Field(0.10, gt=0, le=100.0)
+    obstacles: list[ObstacleConfig] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    faults: list[FaultConfig] = Field(default_factory=list, max_length=MAX_FAULTS)
+    noise: NoiseConfig = Field(default_factory=lambda: NoiseConfig())
+    controller: NMPCSettings = Field(default_factory=lambda: NMPCSettings())
+    estimator: DetectorSettings = Field(default_factory=lambda: DetectorSettings())
+    plant: PlantConfig = Field(default_factory=lambda: PlantConfig())
+
+    @field_validator("plant", mode="before")
+    @classmethod
+    def _plant_shorthand(cls, v: Any) -> Any:
+        return {"type": v} if isinstance(v, str) else v
+
+    @field_validator("start")
+    @classmethod
+    def _start(cls, v: list[float]) -> list[float]:
+        if len(v) != 3:
+            raise ValueError(f"start must be [x, y, phi], got {v}")
+        return v
+
+    @field_validator("waypoints")
+    @classmethod
+    def _waypoints(cls, v: list[list[float]]) -> list[list[float]]:
+        for i, w in enumerate(v):
+            if len(w) not in (2, 3):
+                raise ValueError(f"waypoint {i} must be [x, y] or [x, y, phi], got {w}")
+        if len({len(w) for w in v}) > 1:
+            raise ValueError("waypoints must all be [x, y] or all be [x, y, phi], not a mix")
+        return v
+
+    @model_validator(mode="after")
+    def _mission(self) -> Scenario:
+        steps = self.duration / self.dt
+        if steps < 1.0 - 1e-9:
+            raise ValueError(
+                f"duration ({self.duration} s) is shorter than one control period dt "
+                f"({self.dt} s)"
+            )
+        if steps > MAX_STEPS:
+            raise ValueError(
+                f"duration / dt = {steps:.0f} steps exceeds the limit of {MAX_STEPS} steps "
+                f"(duration {self.duration} s, dt {self.dt} s); split the mission"
+            )
+        self._check_faults()
+        self._check_clear_of_obstacles()
+        if self.controller.dt != self.dt:
+            # the controller's sample time is the scenario's
+            self.controller = self.controller.model_copy(update={"dt": self.dt})
+        return self
+
+    def _check_faults(self) -> None:
+        n = len(self.robot.wheel_angles_deg)
+        wheels = [f.wheel for f in self.faults]
+        for i, f in enumerate(self.faults):
+            if f.wheel > n:
+                raise ValueError(f"faults[{i}].wheel = {f.wheel} is out of range 1..{n}")
+            if f.time >= self.duration:
+                raise ValueError(
+                    f"faults[{i}].time = {f.time} s is not before the end of the mission "
+                    f"(duration {self.duration} s)"
+                )
+            if f.value is not None and abs(f.value) > self.robot.max_wheel_speed:
+                raise ValueError(
+                    f"faults[{i}].value = {f.value} rad/s is beyond robot.max_wheel_speed "
+                    f"({self.robot.max_wheel_speed} rad/s)"
+                )
+        if len(set(wheels)) != len(wheels):
+            raise ValueError(f"faults name a wheel twice ({wheels}); give one fault per wheel")
+
+    def _check_clear_of_obstacles(self) -> None:
+        """Start and waypoints outside every obstacle (footprint included), vectorised."""
+        if not self.obstacles:
+            return
+        fp = self.robot.footprint_radius
+        obs = np.array([[o.x, o.y, o.radius] for o in self.obstacles])
+        pts = np.array([self.start[:2]] + [w[:2] for w in self.waypoints])
+        d = np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
+        inside = d < obs[None, :, 2] + fp
+        if not inside.any():
+            return
+        k, i = (int(v) for v in np.argwhere(inside)[0])
+        label = "start" if k == 0 else f"waypoints[{k - 1}]"
+        o = self.obstacles[i]
+        raise ValueError(
+            f"{label} {list(pts[k])} is inside obstacles[{i}] (centre ({o.x}, {o.y}), "
+            f"radius {o.radius} m + footprint {fp} m; distance {d[k, i]:.3f} m)"
+        )
+
+    # --- conversions -----------------------------------------------------------------------
+    def robot_params(self) -> RobotParams:
+        return self.robot.to_params()
+
+    def obstacle_list(self) -> list[Obstacle]:
+        return [o.to_obstacle() for o in self.obstacles]
+
+    def fault_list(self) -> list[Fault]:
+        return [f.to_fault() for f in self.faults]
+
+    def fault_schedule(self) -> FaultSchedule:
+        return FaultSchedule(self.fault_list(), n_wheels=len(self.robot.wheel_angles_deg))
+
+    def waypoint_array(self) -> np.ndarray:
+        return np.array([w[:2] for w in self.waypoints], dtype=float)
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
