@@ -1,22 +1,39 @@
 """Where campaign tasks run: in this process, in local worker processes, or on a Dask cluster.
 
 Every executor has ``imap(tasks) -> iterator of outcomes`` (completion order) and a
-``description``. Tasks and outcomes are the plain dicts of :mod:`omnifault.campaign.worker`.
+``description``; one that talks to a cluster also has ``connect()`` and ``close()``, so a
+refused connection is known before anything is written. Tasks and outcomes are the plain dicts
+of :mod:`omnifault.campaign.worker`.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ipaddress
 import logging
+import math
 import os
+import re
 import signal
+import socket
+import ssl
 import uuid
+import warnings
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
+from urllib.parse import urlsplit
 
 from omnifault.campaign.worker import THREAD_ENV, RunFn, execute_task
+
+#: Seconds to wait for a Dask scheduler to answer before giving up (``--connect-timeout``).
+CONNECT_TIMEOUT_S = 10.0
+
+#: Address schemes Dask sends in the clear, without authenticating either end.
+PLAIN_SCHEMES = ("tcp", "ws", "ucx")
+
+_README = 'README, "Campaigns on a cluster"'
 
 
 def _crash_outcome(task: dict[str, Any], message: str) -> dict[str, Any]:
@@ -199,10 +216,159 @@ class LocalExecutor:
                 s.conn.close()
 
 
+class SchedulerConnectionError(ValueError):
+    """The Dask scheduler cannot be reached or refused this client (one line naming the address)."""
+
+
+def scheduler_host(address: str) -> str:
+    """The host part of ``scheme://HOST:PORT`` (brackets of an IPv6 literal removed)."""
+    return urlsplit(address).hostname or ""
+
+
+def is_loopback_host(host: str) -> bool:
+    """Whether ``host`` (a name or an IP address) can only mean this machine.
+
+    ``localhost``, 127.0.0.0/8 and ``::1`` (also IPv4-mapped) are loopback; a name is if every
+    address it resolves to is; a name that does not resolve, and the empty host, are not.
+
+    >>> is_loopback_host("127.0.0.2"), is_loopback_host("::1"), is_loopback_host("10.0.0.1")
+    (True, True, False)
+    """
+    host = host.strip("[]")
+    if not host:
+        return False
+    if host.lower() == "localhost":
+        return True
+    try:
+        addrs = {ipaddress.ip_address(host.split("%")[0])}
+    except ValueError:
+        try:
+            infos = socket.getaddrinfo(host, None)
+        except (OSError, UnicodeError):
+            return False
+        addrs = {ipaddress.ip_address(str(info[4][0]).split("%")[0]) for info in infos}
+    return bool(addrs) and all(
+        (a.ipv4_mapped or a).is_loopback if isinstance(a, ipaddress.IPv6Address)
+        else a.is_loopback
+        for a in addrs
+    )
+
+
+def plaintext_risk(address: str) -> str | None:
+    """The warning for a scheduler address that is unencrypted and off this machine, else None."""
+    scheme = address.partition("://")[0].lower()
+    if scheme not in PLAIN_SCHEMES or is_loopback_host(scheduler_host(address)):
+        return None
+    return (
+        f"{address} is neither encrypted nor on this machine: anyone who can reach that port "
+        "can run any code on the cluster's workers; unless the network is private and trusted, "
+        f"use a tls:// scheduler with certificates ({_README})"
+    )
+
+
+def _chain(err: BaseException) -> Iterator[BaseException]:
+    seen: set[int] = set()
+    stack = [err]
+    while stack:
+        e = stack.pop()
+        if id(e) in seen:
+            continue
+        seen.add(id(e))
+        yield e
+        stack += [c for c in (e.__cause__, e.__context__) if c is not None]
+
+
+def _speaks_tls(address: str, timeout_s: float) -> bool | None:
+    """Whether the server at ``address`` answers a TLS handshake (``None``: no answer at all)."""
+    parts = urlsplit(address)
+    if parts.hostname is None or parts.port is None:
+        return None
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    # only asks whether the peer speaks TLS; nothing is sent over this connection
+    ctx.check_hostname = False
+    ctx.verify_mode = ssl.CERT_NONE
+    try:
+        with socket.create_connection((parts.hostname, parts.port), timeout=timeout_s) as raw:
+            with ctx.wrap_socket(raw, server_hostname=parts.hostname):
+                return True
+    except ssl.SSLError as err:
+        # an alert is a TLS answer (e.g. "certificate required"); garbage is not
+        return "ALERT" in str(err.reason or "").upper()
+    except OSError:
+        return None
+
+
+def connection_error_message(address: str, err: BaseException, timeout_s: float) -> str:
+    """One line saying why connecting to the scheduler at ``address`` failed.
+
+    TLS refusals (no client certificate, certificates from another CA, a TLS scheduler reached
+    with a plain address, encryption required by the configuration) are told apart from an
+    unreachable scheduler.
+    """
+    scheme = address.partition("://")[0].lower()
+    text = str(err)
+    if isinstance(err, TypeError) and "ssl_context" in text:
+        return (
+            f"TLS refused: {address} is a TLS address but this client has no TLS certificate; "
+            "set distributed.comm.tls.ca-file, .client.cert and .client.key in the Dask "
+            f"configuration ({_README})"
+        )
+    if isinstance(err, RuntimeError) and "encryption required" in text:
+        return (
+            f"TLS refused: the Dask configuration requires encryption "
+            f"(distributed.comm.require-encryption) and {address} is not a tls:// address"
+        )
+    ssl_err = next((e for e in _chain(err) if isinstance(e, ssl.SSLError)), None)
+    if ssl_err is not None:
+        detail = getattr(ssl_err, "verify_message", None) or ssl_err.strerror or ssl_err
+        detail = re.sub(r"\s*\(_ssl\.c:\d+\)", "", str(detail))
+        return (
+            f"TLS refused: the Dask scheduler at {address} and this client do not accept each "
+            f"other's certificates ({detail}); use certificates signed by the cluster's CA "
+            f"({_README})"
+        )
+    timed_out = "timed out" in text.lower() or any(isinstance(e, TimeoutError) for e in _chain(err))
+    speaks = None if timed_out else _speaks_tls(address, min(timeout_s, 5.0))
+    if speaks and scheme != "tls":
+        return (
+            f"TLS refused: the Dask scheduler at {address} only accepts TLS; use its tls:// "
+            f"address with the cluster's certificates ({_README})"
+        )
+    if speaks is False and scheme == "tls":
+        return (
+            f"cannot connect to the Dask scheduler at {address}: it does not answer TLS (is it "
+            "started with --protocol tls?)"
+        )
+    if timed_out:
+        root = err
+        for _ in range(10):
+            if root.__cause__ is None:
+                break
+            root = root.__cause__
+        reason = "no answer" if root is err or not str(root) else str(root)
+        return (
+            f"cannot reach the Dask scheduler at {address} within {timeout_s:g} s "
+            f"(--connect-timeout): {reason}"
+        )
+    return f"cannot connect to the Dask scheduler at {address}: {type(err).__name__}: {text}"
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
 class DaskExecutor:
     """Tasks on a Dask distributed cluster (an address, or a ``LocalCluster`` of ``n`` workers).
 
-    Only the task dicts travel; each Dask worker thread builds its own simulator on first use.
+    Security is Dask's own configuration (``distributed.comm.tls.*``,
+    ``distributed.comm.require-encryption``, from ``~/.config/dask/*.yaml`` or ``DASK_*``
+    environment variables): a ``tls://`` address uses the client certificate configured there.
+    A plain ``tcp://`` address off this machine gets a ``UserWarning``. :meth:`connect` fails
+    within ``connect_timeout_s`` with a :class:`SchedulerConnectionError` whose one-line message
+    names the address and says whether TLS refused the connection.
+
+    Only the task dicts travel (one module-level function, :func:`execute_task`, is submitted);
+    each Dask worker thread builds its own simulator on first use.
     At most ``window`` tasks are in flight (default: twice the cluster's threads), so a campaign
     of many runs does not flood the scheduler. A task that kills its worker repeatedly
     (Dask's ``KilledWorker``) becomes an ``error`` outcome; losing the scheduler stops the
@@ -217,7 +383,14 @@ class DaskExecutor:
         window: int | None = None,
         processes: bool = True,
         threads_per_worker: int = 1,
+        connect_timeout_s: float = CONNECT_TIMEOUT_S,
+        workers_timeout_s: float = 120.0,
     ) -> None:
+        for name, value in (("connect_timeout_s", connect_timeout_s),
+                            ("workers_timeout_s", workers_timeout_s)):
+            if (isinstance(value, bool) or not isinstance(value, int | float)
+                    or not math.isfinite(value) or value <= 0):
+                raise ValueError(f"{name} must be a number of seconds > 0, got {value!r}")
         if (address is None) == (local_workers is None):
             raise ValueError("give exactly one of a scheduler address and local_workers")
         if local_workers is not None and (
@@ -231,6 +404,10 @@ class DaskExecutor:
         self.window = window
         self.processes = processes
         self.threads_per_worker = threads_per_worker
+        self.connect_timeout_s = float(connect_timeout_s)
+        self.workers_timeout_s = float(workers_timeout_s)
+        self._client: Any = None
+        self._cluster: Any = None
         self.description = (
             f"Dask scheduler {address}"
             if address
@@ -238,33 +415,68 @@ class DaskExecutor:
             f"{'processes' if processes else 'threads'})"
         )
 
-    def imap(self, tasks: Iterable[dict[str, Any]]) -> Iterator[dict[str, Any]]:
+    def connect(self) -> None:
+        """Reach the scheduler (or start the ``LocalCluster``) and wait for one worker.
+
+        Does nothing if already connected. Raises :class:`SchedulerConnectionError`.
+        """
+        if self._client is not None:
+            return
         try:
-            from distributed import Client, LocalCluster, as_completed
-            from distributed.scheduler import KilledWorker
+            from distributed import Client, LocalCluster
         except ImportError as err:  # pragma: no cover - optional extra
             raise ValueError(
                 f"the dask executor needs the 'dask' extra (pip install omnifault[dask]): {err}"
             ) from None
-        cluster = None
-        client = None
-        source = iter(tasks)
         try:
             if self.address is None:
-                cluster = LocalCluster(
+                self._cluster = LocalCluster(
                     n_workers=self.local_workers, threads_per_worker=self.threads_per_worker,
                     processes=self.processes, dashboard_address=None,
                     silence_logs=logging.ERROR,
                 )
-                client = Client(cluster)
+                self._client = Client(self._cluster)
             else:
+                risk = plaintext_risk(self.address)
+                if risk is not None:
+                    warnings.warn(risk, UserWarning, stacklevel=2)
                 try:
-                    client = Client(self.address, timeout=30)
-                except OSError as err:
-                    raise ValueError(
-                        f"cannot reach the Dask scheduler at {self.address}: {err}"
-                    ) from None
-            client.wait_for_workers(1, timeout=120)
+                    self._client = Client(self.address, timeout=self.connect_timeout_s)
+                except Exception as err:  # noqa: BLE001 - every refusal becomes one clear line
+                    message = connection_error_message(self.address, err,
+                                                       self.connect_timeout_s)
+                    raise SchedulerConnectionError(_one_line(message)) from None
+            try:
+                self._client.wait_for_workers(1, timeout=self.workers_timeout_s)
+            except TimeoutError:
+                raise SchedulerConnectionError(
+                    f"no Dask worker joined {self.description} within "
+                    f"{self.workers_timeout_s:g} s"
+                ) from None
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Disconnect (and stop the ``LocalCluster``); safe to call more than once."""
+        client, cluster = self._client, self._cluster
+        self._client = self._cluster = None
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close()
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close()
+
+    def imap(self, tasks: Iterable[dict[str, Any]]) -> Iterator[dict[str, Any]]:
+        owned = self._client is None  # connected here: disconnect here too
+        source = iter(tasks)
+        try:
+            self.connect()
+            from distributed import as_completed
+            from distributed.scheduler import KilledWorker
+
+            client = self._client
             nthreads = sum(client.nthreads().values()) or 1
             window = self.window or max(2, 2 * nthreads)
             inflight: dict[Any, dict[str, Any]] = {}
@@ -293,9 +505,5 @@ class DaskExecutor:
                 if nxt is not None:
                     submit(nxt)
         finally:
-            if client is not None:
-                with contextlib.suppress(Exception):
-                    client.close()
-            if cluster is not None:
-                with contextlib.suppress(Exception):
-                    cluster.close()
+            if owned:
+                self.close()
