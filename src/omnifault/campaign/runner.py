@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -12,7 +13,12 @@ from typing import Any
 
 import pandas as pd
 
-from omnifault.campaign.executors import DaskExecutor, InlineExecutor, LocalExecutor
+from omnifault.campaign.executors import (
+    CONNECT_TIMEOUT_S,
+    DaskExecutor,
+    InlineExecutor,
+    LocalExecutor,
+)
 from omnifault.campaign.results import (
     JOURNAL,
     META,
@@ -65,13 +71,15 @@ def make_executor(
     scheduler: str | None = None,
     dask_local: int | None = None,
     run_fn: RunFn | None = None,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Any:
     """The executor the arguments (then the campaign file) ask for.
 
     ``dask_local`` starts a ``LocalCluster`` with that many worker processes; ``scheduler``
-    connects to a running cluster; ``executor: dask`` in the file uses its ``scheduler``;
-    otherwise ``workers`` local processes (default: the file's ``workers``, else one per CPU;
-    ``0`` runs in this process).
+    connects to a running cluster (giving up after ``connect_timeout_s``) with the security of
+    Dask's configuration; ``executor: dask`` in the file uses its ``scheduler``; otherwise
+    ``workers`` local processes (default: the file's ``workers``, else one per CPU; ``0`` runs
+    in this process).
     """
     spec = campaign.spec
     if scheduler is not None and dask_local is not None:
@@ -83,13 +91,14 @@ def make_executor(
         if address is None:
             raise CampaignError(
                 f"{campaign.source}: executor is dask but no scheduler address is given "
-                "(scheduler: tcp://HOST:PORT in the file, --scheduler, or --dask-local N)"
+                "(scheduler: tls://HOST:PORT in the file, --scheduler, or --dask-local N)"
             )
         if not address.startswith(("tcp://", "tls://", "ws://", "wss://", "ucx://", "inproc://")):
             raise CampaignError(
-                f"scheduler must be an address like tcp://HOST:PORT, got {address!r}"
+                f"scheduler must be an address like tls://HOST:PORT or tcp://HOST:PORT, "
+                f"got {address!r}"
             )
-        return DaskExecutor(address=address, run_fn=run_fn)
+        return DaskExecutor(address=address, run_fn=run_fn, connect_timeout_s=connect_timeout_s)
     n = workers if workers is not None else spec.workers
     if n is None:
         n = os.cpu_count() or 1
@@ -100,7 +109,8 @@ def make_executor(
     return LocalExecutor(n, run_fn=run_fn)
 
 
-def _check_meta(campaign: Campaign, out: Path) -> None:
+def _check_meta(campaign: Campaign, out: Path) -> dict[str, Any]:
+    """``campaign.json`` for ``out``; refuses a directory of another campaign. Writes nothing."""
     meta_path = out / META
     fp = campaign.fingerprint()
     if meta_path.is_file():
@@ -124,9 +134,27 @@ def _check_meta(campaign: Campaign, out: Path) -> None:
         "campaign": campaign.spec.to_file_dict(),
         "base_scenario": campaign.base,
     }
+    return meta
+
+
+def _write_meta(out: Path, meta: dict[str, Any]) -> None:
     tmp = out / f".{META}.tmp"
     tmp.write_text(json.dumps(meta, indent=2) + "\n")
-    os.replace(tmp, meta_path)
+    os.replace(tmp, out / META)
+
+
+@contextlib.contextmanager
+def _connected(executor: Any) -> Iterator[None]:
+    """Connect an executor that has ``connect()`` (a cluster) on entry, ``close()`` it on exit."""
+    connect = getattr(executor, "connect", None)
+    if connect is None:
+        yield
+        return
+    connect()
+    try:
+        yield
+    finally:
+        executor.close()
 
 
 def run_campaign(
@@ -138,6 +166,7 @@ def run_campaign(
     dask_local: int | None = None,
     executor: Any = None,
     run_fn: RunFn | None = None,
+    connect_timeout_s: float = CONNECT_TIMEOUT_S,
     runs: int | None = None,
     progress: bool = True,
     retry_errors: bool = False,
@@ -159,9 +188,13 @@ def run_campaign(
         From :func:`~omnifault.campaign.load_campaign`.
     out_dir : path
     workers, scheduler, dask_local
-        Where to run (see :func:`make_executor`); or pass a ready ``executor``.
+        Where to run (see :func:`make_executor`); or pass a ready ``executor``. A cluster is
+        connected to before ``out_dir`` is created, so a refused connection
+        (:class:`~omnifault.campaign.executors.SchedulerConnectionError`) writes nothing.
     run_fn : callable, optional
         ``run_fn(scenario_dict, controller, seed)``; default: the closed-loop simulator.
+    connect_timeout_s : float
+        Give up connecting to a Dask scheduler after this many seconds.
     runs : int, optional
         Overrides the file's ``runs`` (earlier runs keep their parameters and seeds).
     progress : bool
@@ -175,76 +208,80 @@ def run_campaign(
         campaign = campaign.with_runs(runs)
     # absolute: nothing a worker thread does to the working directory can move the output
     out = Path(out_dir).resolve()
-    out.mkdir(parents=True, exist_ok=True)
-    _check_meta(campaign, out)
+    meta = _check_meta(campaign, out)
     if executor is None:
-        executor = make_executor(campaign, workers, scheduler, dask_local, run_fn)
-    spec = campaign.spec
-    controllers = campaign.controllers
-    scenario_name = str(campaign.base.get("name"))
-    journal = Journal(out / JOURNAL)
-    records = journal.load()
-    done = {
-        (r["run"], r["controller"])
-        for r in latest_records(records, spec.runs)
-        if not (retry_errors and r["status"] == "error")
-    }
-    total = spec.runs * len(controllers)
-    resumed = len(done)
-    pending: dict[tuple[int, str], RunSample] = {}
-    counts = {"new": 0, "errors": 0, "failed": 0, "redraws": 0}
-    bar = _progress(progress, total, resumed, campaign.name)
-    last_checkpoint = time.monotonic()
+        executor = make_executor(campaign, workers, scheduler, dask_local, run_fn,
+                                 connect_timeout_s)
+    # the cluster first: a refused or unreachable scheduler leaves no directory behind
+    with _connected(executor):
+        out.mkdir(parents=True, exist_ok=True)
+        _write_meta(out, meta)
+        spec = campaign.spec
+        controllers = campaign.controllers
+        scenario_name = str(campaign.base.get("name"))
+        journal = Journal(out / JOURNAL)
+        records = journal.load()
+        done = {
+            (r["run"], r["controller"])
+            for r in latest_records(records, spec.runs)
+            if not (retry_errors and r["status"] == "error")
+        }
+        total = spec.runs * len(controllers)
+        resumed = len(done)
+        pending: dict[tuple[int, str], RunSample] = {}
+        counts = {"new": 0, "errors": 0, "failed": 0, "redraws": 0}
+        bar = _progress(progress, total, resumed, campaign.name)
+        last_checkpoint = time.monotonic()
 
-    def emit(rec: dict[str, Any]) -> None:
-        nonlocal last_checkpoint
-        journal.append(rec)
-        records.append(rec)
-        counts["new"] += 1
-        counts["errors"] += rec["status"] == "error"
-        counts["failed"] += rec["status"] not in ("completed", "error")
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(errors=counts["errors"], not_completed=counts["failed"],
-                            redraws=counts["redraws"], refresh=False)
-        if time.monotonic() - last_checkpoint >= checkpoint_s:
-            write_tables(records_to_frame(latest_records(records, spec.runs), controllers), out)
-            last_checkpoint = time.monotonic()
+        def emit(rec: dict[str, Any]) -> None:
+            nonlocal last_checkpoint
+            journal.append(rec)
+            records.append(rec)
+            counts["new"] += 1
+            counts["errors"] += rec["status"] == "error"
+            counts["failed"] += rec["status"] not in ("completed", "error")
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(errors=counts["errors"], not_completed=counts["failed"],
+                                redraws=counts["redraws"], refresh=False)
+            if time.monotonic() - last_checkpoint >= checkpoint_s:
+                write_tables(records_to_frame(latest_records(records, spec.runs), controllers), out)
+                last_checkpoint = time.monotonic()
 
-    def tasks() -> Iterator[dict[str, Any]]:
-        for run in range(spec.runs):
-            todo = [c for c in controllers if (run, c) not in done]
-            if not todo:
-                continue
-            sample = campaign.sample(run)
-            counts["redraws"] += sample.redraws
-            for c in todo:
-                if sample.scenario is None:
-                    outcome = {"controller": c, "status": "error", "error": sample.error}
-                    emit(make_record(campaign.name, scenario_name, sample, outcome))
+        def tasks() -> Iterator[dict[str, Any]]:
+            for run in range(spec.runs):
+                todo = [c for c in controllers if (run, c) not in done]
+                if not todo:
                     continue
-                pending[(run, c)] = sample
-                yield {
-                    "run": run, "controller": c, "seed": sample.seed,
-                    "scenario": sample.scenario,
-                    "path_points": spec.path_points if spec.store_paths else 0,
-                }
+                sample = campaign.sample(run)
+                counts["redraws"] += sample.redraws
+                for c in todo:
+                    if sample.scenario is None:
+                        outcome = {"controller": c, "status": "error", "error": sample.error}
+                        emit(make_record(campaign.name, scenario_name, sample, outcome))
+                        continue
+                    pending[(run, c)] = sample
+                    yield {
+                        "run": run, "controller": c, "seed": sample.seed,
+                        "scenario": sample.scenario,
+                        "path_points": spec.path_points if spec.store_paths else 0,
+                    }
 
-    interrupted = False
-    files: list[Path] = []
-    try:
-        for outcome in executor.imap(tasks()):
-            sample = pending.pop((outcome["run"], outcome["controller"]))
-            emit(make_record(campaign.name, scenario_name, sample, outcome))
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
-        journal.close()
-        if bar is not None:
-            bar.close()
-        df = records_to_frame(latest_records(records, spec.runs), controllers)
-        files += write_tables(df, out)
+        interrupted = False
+        files: list[Path] = []
+        try:
+            for outcome in executor.imap(tasks()):
+                sample = pending.pop((outcome["run"], outcome["controller"]))
+                emit(make_record(campaign.name, scenario_name, sample, outcome))
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            journal.close()
+            if bar is not None:
+                bar.close()
+            df = records_to_frame(latest_records(records, spec.runs), controllers)
+            files += write_tables(df, out)
     summary = None
     if report:
         from omnifault.campaign.summary import write_report
