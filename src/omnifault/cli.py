@@ -7,6 +7,8 @@ from typing import Any
 
 import typer
 
+from omnifault.campaign.executors import CONNECT_TIMEOUT_S
+
 app = typer.Typer(
     name="omnifault",
     help="Fault-tolerant navigation of omnidirectional mobile robots.",
@@ -374,6 +376,10 @@ def _campaign_lines(summary: dict) -> list[str]:
     return lines
 
 
+def _show_warning(message: Warning | str, *_: Any, **__: Any) -> None:
+    typer.secho(f"warning: {message}", fg=typer.colors.YELLOW, err=True)
+
+
 @app.command("campaign")
 def campaign_command(
     file: str = typer.Argument(..., help="Campaign YAML file, or a built-in campaign name."),
@@ -382,7 +388,13 @@ def campaign_command(
         None, "--workers", "-w", help="Local worker processes (default: one per CPU; 0: here)."
     ),
     scheduler: str | None = typer.Option(
-        None, "--scheduler", help="Run on a Dask cluster: scheduler address tcp://HOST:PORT."
+        None, "--scheduler",
+        help="Run on a Dask cluster: scheduler address tls://HOST:PORT (TLS settings from the "
+        "Dask configuration), or tcp://HOST:PORT on a trusted network.",
+    ),
+    connect_timeout: float = typer.Option(
+        CONNECT_TIMEOUT_S, "--connect-timeout", metavar="SECONDS",
+        help="With --scheduler: give up connecting after this many seconds.",
     ),
     dask_local: int | None = typer.Option(
         None, "--dask-local", help="Start a Dask LocalCluster with N worker processes."
@@ -401,6 +413,7 @@ def campaign_command(
     fmt: str = typer.Option("png", "--format", help="Figure format: png, svg or pdf."),
 ) -> None:
     """Run a Monte Carlo fault-injection campaign (or replay one of its rows)."""
+    import warnings
     from pathlib import Path
 
     from omnifault.campaign import CampaignError, load_campaign, replay, run_campaign
@@ -431,10 +444,14 @@ def campaign_command(
             if bad:
                 raise typer.Exit(1)
             return
-        outcome = run_campaign(
-            campaign, out, workers=workers, scheduler=scheduler, dask_local=dask_local,
-            progress=not no_progress, retry_errors=retry_errors, figures=not no_plots, fmt=fmt,
-        )
+        with warnings.catch_warnings():
+            # one line each (e.g. a plain tcp:// scheduler off this machine), not Python's two
+            warnings.showwarning = _show_warning
+            outcome = run_campaign(
+                campaign, out, workers=workers, scheduler=scheduler, dask_local=dask_local,
+                connect_timeout_s=connect_timeout, progress=not no_progress,
+                retry_errors=retry_errors, figures=not no_plots, fmt=fmt,
+            )
     except KeyboardInterrupt:
         from omnifault.campaign.results import JOURNAL
 
