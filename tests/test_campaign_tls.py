@@ -28,12 +28,8 @@ import pytest
 import yaml
 
 from omnifault.campaign import campaign_from_dict, compare_results, read_results, run_campaign
-from omnifault.campaign.executors import (
-    DaskExecutor,
-    SchedulerConnectionError,
-    is_loopback_host,
-    plaintext_risk,
-)
+from omnifault.campaign.cluster import SchedulerConnectionError, is_loopback_host, plaintext_risk
+from omnifault.campaign.executors import DaskExecutor
 from omnifault.campaign.worker import execute_task
 
 README = Path(__file__).resolve().parents[1] / "README.md"

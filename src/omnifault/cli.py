@@ -7,7 +7,7 @@ from typing import Any
 
 import typer
 
-from omnifault.campaign.executors import CONNECT_TIMEOUT_S
+from omnifault.campaign.cluster import CONNECT_TIMEOUT_S
 
 app = typer.Typer(
     name="omnifault",

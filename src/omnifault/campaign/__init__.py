@@ -17,6 +17,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from omnifault.campaign.cluster import SchedulerConnectionError
     from omnifault.campaign.distributions import (
         DISTRIBUTIONS,
     )
@@ -88,6 +89,7 @@ _EXPORTS: dict[str, str] = {
     "PathError": "omnifault.campaign.paths",
     "ReplayResult": "omnifault.campaign.runner",
     "RunSample": "omnifault.campaign.spec",
+    "SchedulerConnectionError": "omnifault.campaign.cluster",
     "build_report": "omnifault.campaign.summary",
     "campaign_from_dict": "omnifault.campaign.spec",
     "compare_metrics": "omnifault.campaign.results",
@@ -127,6 +129,7 @@ __all__ = [
     "PathError",
     "ReplayResult",
     "RunSample",
+    "SchedulerConnectionError",
     "build_report",
     "campaign_from_dict",
     "compare_metrics",

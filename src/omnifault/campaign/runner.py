@@ -13,12 +13,8 @@ from typing import Any
 
 import pandas as pd
 
-from omnifault.campaign.executors import (
-    CONNECT_TIMEOUT_S,
-    DaskExecutor,
-    InlineExecutor,
-    LocalExecutor,
-)
+from omnifault.campaign.cluster import CONNECT_TIMEOUT_S
+from omnifault.campaign.executors import DaskExecutor, InlineExecutor, LocalExecutor
 from omnifault.campaign.results import (
     JOURNAL,
     META,
