@@ -15,8 +15,12 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # help texts are plain text: units such as [m] and [s] are not rich markup
+    rich_markup_mode=None,
 )
-bench_app = typer.Typer(help="Benchmarks that measure and print figures.", no_args_is_help=True)
+bench_app = typer.Typer(
+    help="Benchmarks that measure and print figures.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(bench_app, name="bench")
 
 
@@ -198,7 +202,9 @@ for _name, (_script, _help) in BENCHMARKS.items():
 
 # --- sim: omnifault run / reproduce-paper / scenarios / scenario show --------------------
 
-scenario_app = typer.Typer(help="Show built-in scenarios.", no_args_is_help=True)
+scenario_app = typer.Typer(
+    help="Show built-in scenarios.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(scenario_app, name="scenario")
 
 
@@ -215,13 +221,14 @@ def _print_metrics(rows: list[dict[str, Any]]) -> None:
     """One column per run, one row per metric (fits a narrow terminal)."""
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     from omnifault.sim.metrics import format_value as f
 
-    table = Table(title=f"omnifault run: {rows[0]['scenario']}")
+    table = Table(title=Text(f"omnifault run: {rows[0]['scenario']}"))
     table.add_column("metric")
     for m in rows:
-        table.add_column(m["controller"])
+        table.add_column(Text(m["controller"]))
     lines: list[tuple[str, Any]] = [
         ("status", lambda m: m["status"]),
         ("waypoints", lambda m: f"{m['waypoints_reached']}/{m['waypoints_total']}"),
@@ -243,8 +250,26 @@ def _print_metrics(rows: list[dict[str, Any]]) -> None:
         ("wall time [s]", lambda m: f(m["wall_time_s"])),
     ]
     for label, get in lines:
-        table.add_row(label, *(get(m) for m in rows))
+        # Text, not markup: units in brackets ([s], [m]) are printed as they are
+        table.add_row(Text(label), *(Text(get(m)) for m in rows))
     Console().print(table)
+
+
+def _bar(label: str) -> Any:
+    """A transient progress bar on stderr with ``label`` printed as it is (no markup)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.progress import BarColumn, Progress, TaskProgressColumn, TextColumn
+
+    console = Console(stderr=True)
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), TaskProgressColumn(),
+                   transient=True, console=console, disable=not console.is_terminal)  # fmt: skip
+    task = bar.add_task(escape(label), total=None)
+
+    def advance(k: int, total: int) -> None:
+        bar.update(task, completed=k, total=total)
+
+    return bar, advance
 
 
 @app.command("run")
@@ -264,14 +289,14 @@ def run_cmd(
     fmt: str = typer.Option("png", "--format", help="Figure format: png | svg | pdf."),
 ) -> None:
     """Run one mission (or one per controller) and print a summary."""
-    from rich.progress import Progress
-
-    from omnifault.config import ScenarioError, with_overrides
+    from omnifault.config import ScenarioError, check_output_dir, with_overrides
     from omnifault.sim import CONTROLLERS, Simulator
 
     sc = _load(scenario)
     try:
         sc = with_overrides(sc, faults=fault, no_fault=no_fault, seed=seed)
+        if out is not None:
+            check_output_dir(out)
     except ScenarioError as err:
         fail(str(err))
     ctrls = controller or ["fault-aware"]
@@ -283,27 +308,38 @@ def run_cmd(
     sim = Simulator()
     rows = []
     for c in ctrls:
-        with Progress(transient=True) as bar:
-            task = bar.add_task(f"{sc.name} [{c}]", total=None)
-
-            def advance(k: int, total: int, t: Any = task, b: Any = bar) -> None:
-                b.update(t, completed=k, total=total)
-
-            res = sim.run(sc, controller=c, progress=advance, bound=True)
+        bar, advance = _bar(f"{sc.name} [{c}]")
+        try:
+            with bar:
+                res = sim.run(sc, controller=c, progress=advance, bound=True)
+        except (MemoryError, ValueError, RuntimeError) as err:
+            fail(f"{sc.name} [{c}]: {err}")
         rows.append(res.metrics.to_dict())
         if out is not None:
             target = out / c if len(ctrls) > 1 else out
-            res.save(target)
-            if not no_plots:
-                from omnifault.viz import save_figures
-
-                save_figures(res, target, fmt=fmt)
-            if animate:
-                from omnifault.viz import animate as make_animation
-
-                make_animation(res, target)
-            typer.echo(f"wrote {target}/")
+            _save_run(res, target, figures=not no_plots, fmt=fmt, animate=animate)
     _print_metrics(rows)
+
+
+def _save_run(res: Any, target: Path, *, figures: bool, fmt: str, animate: bool) -> None:
+    """metrics.json, trajectory.csv, figures and the animation of one run, with progress."""
+    try:
+        res.save(target)
+        if figures:
+            from omnifault.viz import save_figures
+
+            bar, advance = _bar(f"figures of {res.controller}")
+            with bar:
+                save_figures(res, target, fmt=fmt, progress=advance)
+        if animate:
+            from omnifault.viz import animate as make_animation
+
+            bar, advance = _bar(f"animation of {res.controller}")
+            with bar:
+                make_animation(res, target, progress=advance)
+    except OSError as err:
+        fail(f"writing {target}: {err.strerror or err}")
+    typer.echo(f"wrote {target}/")
 
 
 @app.command("reproduce-paper")
@@ -312,7 +348,13 @@ def reproduce_paper_cmd(
     no_plots: bool = typer.Option(False, "--no-plots", help="Skip the figures."),
 ) -> None:
     """Modes 0-3 on `paper` and `paper-obstacles` with all three controllers; report.md."""
+    from omnifault.config import ScenarioError, check_output_dir
     from omnifault.paper import reproduce_paper
+
+    try:
+        check_output_dir(out)
+    except ScenarioError as err:
+        fail(str(err))
 
     def on_run(name: str, mode: int, ctrl: str, res: Any) -> None:
         m = res.metrics

@@ -25,7 +25,9 @@ files, error messages, overrides), :mod:`~omnifault.config.types` (the strict ba
 """
 
 from omnifault.config.files import (
+    MAX_FILE_BYTES,
     ScenarioError,
+    check_output_dir,
     format_validation_error,
     list_scenarios,
     load_scenario,
@@ -44,6 +46,7 @@ from omnifault.config.scenario import (
 )
 
 __all__ = [
+    "MAX_FILE_BYTES",
     "FaultConfig",
     "MismatchConfig",
     "MujocoSettings",
@@ -53,6 +56,7 @@ __all__ = [
     "RobotConfig",
     "Scenario",
     "ScenarioError",
+    "check_output_dir",
     "format_validation_error",
     "list_scenarios",
     "load_scenario",

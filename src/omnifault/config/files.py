@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -45,7 +47,7 @@ def format_validation_error(err: ValidationError, source: str = "scenario") -> s
         msg = e["msg"].removeprefix("Value error, ")
         inp = e.get("input")
         shown = (
-            "" if isinstance(inp, dict | list) or _short(inp) in msg else f" (got {_short(inp)})"
+            "" if isinstance(inp, dict) or _short(inp) in msg else f" (got {_short(inp)})"
         )
         # a check of the whole scenario names its fields in the message itself
         parts.append(f"{loc}: {msg}{shown}" if loc else f"{msg}")
@@ -195,3 +197,39 @@ def with_overrides(
     if seed is not None:
         data["noise"]["seed"] = seed
     return scenario_from_dict(data, f"scenario {scenario.name!r} with overrides")
+
+
+def check_output_dir(path: str | Path, what: str = "--out") -> Path:
+    """``path`` as a directory results can be written to, checked before any work is done and
+    without writing anything (it is created later, when the results are saved).
+
+    Raises
+    ------
+    ScenarioError
+        ``path`` is a file, lies under a file, or its nearest existing directory cannot be
+        written to.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ScenarioError(f"{what} {str(p)!r} is a file, not a directory")
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise ScenarioError(f"{what} {str(p)!r} lies under the file {str(probe)!r}")
+    reason = None
+    if not os.access(probe, os.W_OK | os.X_OK):
+        reason = "permission denied"
+    else:
+        # access() says yes to root everywhere: try (and remove at once) a file
+        try:
+            fd, name = tempfile.mkstemp(dir=probe, prefix=".omnifault-probe-")
+            os.close(fd)
+            os.unlink(name)
+        except OSError as err:
+            reason = err.strerror or str(err)
+    if reason is not None:
+        raise ScenarioError(f"{what} {str(p)!r} cannot be written ({str(probe)!r}: {reason})")
+    return p

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -274,6 +275,7 @@ def animate(
     max_frames: int = 300,
     *,
     mp4: bool | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[Path]:
     """Write ``animation.gif`` (and ``animation.mp4``) of one run into ``out_dir``.
 
@@ -295,6 +297,8 @@ def animate(
     mp4 : bool, optional
         Write the MP4 too. Default: when ``imageio-ffmpeg`` is importable. ``True`` without it
         raises ``ValueError``.
+    progress : callable, optional
+        Called as ``progress(frames_done, frames_total)`` after each frame.
 
     Returns
     -------
@@ -327,11 +331,13 @@ def animate(
         writer = _open_mp4(mp4_path, renderer.width, renderer.height, int(fps))
     frames: list[Image.Image] = []
     try:
-        for k in idx:
+        for i, k in enumerate(idx):
             rgb = renderer.render(int(k))
             frames.append(Image.fromarray(rgb).quantize(palette=palette, dither=Image.Dither.NONE))
             if writer is not None:
                 writer.send(rgb.tobytes())
+            if progress is not None:
+                progress(i + 1, len(idx))
     finally:
         if writer is not None:
             writer.close()

@@ -9,7 +9,7 @@ open) and renders PNG with Agg.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -607,7 +607,12 @@ def _metadata(fmt: str) -> dict[str, Any]:
     return {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt, {})
 
 
-def save_figures(result: SimResult, out_dir: str | Path, fmt: str = "png") -> list[Path]:
+def save_figures(
+    result: SimResult,
+    out_dir: str | Path,
+    fmt: str = "png",
+    progress: Callable[[int, int], None] | None = None,
+) -> list[Path]:
     """Write the four figures of one run into ``out_dir``.
 
     Files: ``trajectory.<fmt>``, ``wheel_speeds.<fmt>``, ``mode_probabilities.<fmt>``,
@@ -620,6 +625,8 @@ def save_figures(result: SimResult, out_dir: str | Path, fmt: str = "png") -> li
     out_dir : path
         Created if missing.
     fmt : {"png", "svg", "pdf"}
+    progress : callable, optional
+        Called as ``progress(figures_done, 4)`` after each figure.
 
     Returns
     -------
@@ -647,6 +654,8 @@ def save_figures(result: SimResult, out_dir: str | Path, fmt: str = "png") -> li
             fig.savefig(path, format=fmt, dpi=PNG_DPI, metadata=_metadata(fmt))
             fig.clear()
             written.append(path)
+            if progress is not None:
+                progress(len(written), len(specs))
     return written
 
 
