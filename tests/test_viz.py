@@ -450,6 +450,17 @@ def test_renderer_draws_path_so_far_and_horizon(result):
         r.update(401)
 
 
+def test_animation_legend_explains_every_marker(result):
+    r = FrameRenderer(result)
+    labels = [t.get_text() for leg in r.fig.legends for t in leg.get_texts()]
+    for label in ("NMPC prediction", "failed wheel", "where the fault began",
+                  "where it was detected"):  # fmt: skip
+        assert label in labels, labels
+    quiet = make_result(fault_wheel=None)
+    labels = [t.get_text() for leg in FrameRenderer(quiet).fig.legends for t in leg.get_texts()]
+    assert "where the fault began" not in labels
+
+
 def test_animate_gif_frame_count_and_highlight(tmp_path, result):
     before = len(plt.get_fignums())
     paths = animate(result, tmp_path, fps=10, max_frames=40, mp4=False)
@@ -495,3 +506,28 @@ def test_animate_bad_arguments(tmp_path, result, kwargs, match):
     with pytest.raises(ValueError, match=match):
         animate(result, tmp_path / "a", **kwargs)
     assert not (tmp_path / "a").exists()
+
+
+def test_delay_vs_bound_keeps_identical_points_of_two_controllers_visible():
+    import pandas as pd
+
+    from omnifault.viz.campaign import plot_delay_vs_bound
+
+    rows = [
+        {"controller": c, "status": "completed", "detection_delay_s": d, "detection_bound_s": b}
+        for c in ("fault-aware", "unaware")
+        for d, b in ((0.3, 0.2), (0.5, 0.4), (1.0, 0.9))
+    ]
+    ax = plot_delay_vs_bound(pd.DataFrame(rows))
+    try:
+        pts = [c for c in ax.collections if len(c.get_offsets())]
+        assert len(pts) == 2
+        np.testing.assert_array_equal(pts[0].get_offsets(), pts[1].get_offsets())
+        # the second is hollow and larger, with another marker: both stay visible
+        assert pts[1].get_facecolors().size == 0 or pts[1].get_facecolors()[0][3] == 0
+        assert pts[1].get_sizes()[0] > pts[0].get_sizes()[0]
+        assert not np.array_equal(pts[0].get_paths()[0].vertices, pts[1].get_paths()[0].vertices)
+        assert [t.get_text() for t in ax.get_legend().get_texts()][:2] == [
+            "fault-aware (3)", "unaware (3)"]
+    finally:
+        plt.close(ax.figure)

@@ -185,6 +185,11 @@ class FrameRenderer:
         if self._events:
             handles.append(Patch(facecolor=FAULT_COLOR, edgecolor="black", lw=0.5))
             labels.append("failed wheel")
+            handles.append(Line2D([], [], ls="none", marker="*", ms=10, color=FAULT_COLOR))
+            labels.append("where the fault began")
+            if detection_event(self.result) is not None:
+                handles.append(Line2D([], [], ls="none", marker="D", ms=6, color=DETECT_COLOR))
+                labels.append("where it was detected")
         self.fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=7.5,
                         frameon=False, borderaxespad=0.3, columnspacing=1.2)  # fmt: skip
 

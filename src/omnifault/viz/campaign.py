@@ -295,6 +295,9 @@ def plot_delay_vs_bound(df: pd.DataFrame, ax: Axes | None = None) -> Axes:
     ax = _ax(ax, (5.5, 5.0))
     fin = _finished(df)
     top = 0.0
+    # controllers often detect at the very same times (the same runs up to the onset): a
+    # distinct marker and size each, drawn hollow over filled, keeps every one visible
+    markers = ("o", "s", "^", "D", "v", "P")
     for i, c in enumerate(_controllers(fin)):
         sub = fin[fin["controller"].astype(str) == c]
         if "detection_delay_s" not in sub.columns or "detection_bound_s" not in sub.columns:
@@ -303,7 +306,11 @@ def plot_delay_vs_bound(df: pd.DataFrame, ax: Axes | None = None) -> Axes:
         b = pd.to_numeric(sub["detection_bound_s"], errors="coerce")
         ok = d.notna() & b.notna()
         if ok.any():
-            ax.scatter(b[ok], d[ok], s=12, alpha=0.6, color=controller_color(c, i), label=c)
+            color = controller_color(c, i)
+            ax.scatter(b[ok], d[ok], s=14 + 22 * i, marker=markers[i % len(markers)],
+                       facecolors=color if i == 0 else "none", edgecolors=color,
+                       linewidths=1.1, alpha=0.75, label=f"{c} ({int(ok.sum())})",
+                       zorder=3 + i)  # fmt: skip
             top = max(top, float(d[ok].max()), float(b[ok].max()))
     if top > 0:
         ax.plot([0, top], [0, top], color="#333333", ls="--", lw=1.0, label="delay = bound")
