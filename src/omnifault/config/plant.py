@@ -8,7 +8,7 @@ built.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 import pydantic
 from pydantic import Field
@@ -137,17 +137,55 @@ class MujocoSettings(pydantic.BaseModel):
         return v
 
 
-class MismatchConfig(Strict):
-    """Plant geometry off from the controller's, in percent (robustness studies)."""
+Percent = Annotated[float, Field(gt=-50, lt=50)]
 
-    wheel_radius_pct: float = Field(0.0, gt=-50, lt=50)
-    body_radius_pct: float = Field(0.0, gt=-50, lt=50)
+
+class MismatchConfig(Strict):
+    """The true robot off from the controller's model, in percent (calibration errors).
+
+    ``wheel_radius_pct`` is one value for every wheel or one value per wheel (a list as long as
+    ``robot.wheel_angles_deg``); ``body_radius_pct`` moves every wheel contact radially.
+    """
+
+    wheel_radius_pct: Percent | list[Percent] = 0.0
+    body_radius_pct: Percent = 0.0
+
+    def wheel_factors(self, n_wheels: int) -> list[float]:
+        """True over nominal radius of each wheel."""
+        v = self.wheel_radius_pct
+        pct = [float(v)] * n_wheels if isinstance(v, int | float) else [float(x) for x in v]
+        return [1.0 + x / 100.0 for x in pct]
+
+
+class SlipConfig(Strict):
+    """Wheel slip: part of a wheel's rolling speed that does not move the base.
+
+    Each control period every driven wheel loses a random fraction of its rolling speed, the
+    absolute value of a normal draw of standard deviation ``random_pct`` percent, plus
+    ``directional_pct`` percent times the share of its contact speed that runs along its axle
+    (the rollers' drag when the base moves sideways to that wheel).
+    """
+
+    random_pct: float = Field(0.0, ge=0, le=20.0, description="[%] per step, per wheel")
+    directional_pct: float = Field(0.0, ge=0, le=20.0, description="[%] at full sideways motion")
+
+    @property
+    def active(self) -> bool:
+        return self.random_pct > 0 or self.directional_pct > 0
 
 
 class PlantConfig(Strict):
+    """The simulated robot. ``motor_tau`` is a first-order motor lag [s]; ``max_wheel_accel``
+    [rad/s^2] limits how fast each motor can change its speed (default: the robot's
+    ``max_wheel_accel``; on MuJoCo the motors' torque limit acts as well)."""
+
     type: Literal["kinematic", "mujoco"] = "kinematic"
-    motor_tau: float = Field(0.0, ge=0, description="first-order motor lag [s]")
+    motor_tau: float = Field(0.0, ge=0, le=10.0, description="first-order motor lag [s]")
+    max_wheel_accel: float | None = Field(
+        None, gt=0, le=1.0e5, description="motor acceleration limit [rad/s^2]"
+    )
     mismatch: MismatchConfig = Field(default_factory=lambda: MismatchConfig())
+    slip: SlipConfig = Field(default_factory=lambda: SlipConfig())
     mujoco: MujocoSettings | None = Field(
         default=None, description="physics settings (plant type mujoco only)"
     )

@@ -22,6 +22,7 @@ Use :func:`load_scenario` (a built-in name or a path) and :func:`list_scenarios`
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any
 
 import numpy as np
@@ -64,6 +65,11 @@ class RobotConfig(Strict):
     footprint_radius: float = Field(
         0.25, ge=0, le=50.0, description="radius of the robot's outline [m]"
     )
+    max_wheel_accel: float | None = Field(
+        None, gt=0, le=1.0e5,
+        description="wheel acceleration bound [rad/s^2] of the controller and the motors "
+        "(null: unbounded)",
+    )
 
     @field_validator("wheel_angles_deg")
     @classmethod
@@ -84,6 +90,7 @@ class RobotConfig(Strict):
             wheel_radius=self.wheel_radius,
             body_radius=self.body_radius,
             max_wheel_speed=self.max_wheel_speed,
+            max_wheel_accel=self.max_wheel_accel,
         )
 
 
@@ -116,10 +123,22 @@ class FaultConfig(Strict):
 
 
 class NoiseConfig(Strict):
+    """The pose sensor and the wheel-speed noise.
+
+    ``latency_steps`` delays every pose by that many control periods (the controller knows
+    the latency and predicts the pose forward over it); an outlier (probability
+    ``outlier_prob`` per sample) adds ``outlier_position`` [m] in a random direction and
+    ``outlier_heading`` [rad] with a random sign.
+    """
+
     pose_std: list[float] = Field(default_factory=lambda: [0.01, 0.01, 0.01])
     wheel_std: float = Field(0.05, ge=0, le=100.0, description="wheel-speed noise [rad/s]")
     seed: int = Field(0, ge=0, lt=2**63)
     dropout: float = Field(0.0, ge=0, lt=1, description="probability a pose sample is lost")
+    latency_steps: int = Field(0, ge=0, le=20, description="pose delay [control periods]")
+    outlier_prob: float = Field(0.0, ge=0, le=0.5, description="probability of a pose glitch")
+    outlier_position: float = Field(0.10, ge=0, le=100.0, description="glitch size [m]")
+    outlier_heading: float = Field(0.0, ge=0, le=math.pi, description="glitch size [rad]")
 
     @field_validator("pose_std")
     @classmethod
@@ -182,6 +201,13 @@ class Scenario(Strict):
             )
         self._check_faults()
         self._check_clear_of_obstacles()
+        pct = self.plant.mismatch.wheel_radius_pct
+        n = len(self.robot.wheel_angles_deg)
+        if isinstance(pct, list) and len(pct) != n:
+            raise ValueError(
+                f"plant.mismatch.wheel_radius_pct lists {len(pct)} values but the robot has "
+                f"{n} wheels"
+            )
         if self.controller.dt != self.dt:
             # the controller's sample time is the scenario's
             self.controller = self.controller.model_copy(update={"dt": self.dt})

@@ -89,6 +89,10 @@ class RobotParams:
         Mounting angles ``theta_i`` [rad] of the N >= 3 wheels, measured from the body x axis.
     max_wheel_speed : float
         Bound on each wheel's angular speed [rad/s], > 0.
+    max_wheel_accel : float or None
+        Bound on each wheel's angular acceleration [rad/s^2], > 0 (``None``: unbounded). The
+        NMPC keeps every planned change of command within ``max_wheel_accel * dt`` per step and
+        the plants' motors cannot change speed faster.
 
     Examples
     --------
@@ -102,6 +106,7 @@ class RobotParams:
     body_radius: float = 0.20
     wheel_angles: tuple[float, ...] = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
     max_wheel_speed: float = 20.0
+    max_wheel_accel: float | None = None
     S_body: FloatArray = field(init=False, repr=False, compare=False)
     S_body_pinv: FloatArray = field(init=False, repr=False, compare=False)
 
@@ -115,6 +120,12 @@ class RobotParams:
             raise ValueError(f"body_radius must be > 0 m, got {self.body_radius}")
         if self.max_wheel_speed <= 0:
             raise ValueError(f"max_wheel_speed must be > 0 rad/s, got {self.max_wheel_speed}")
+        if self.max_wheel_accel is not None:
+            check_finite("max_wheel_accel", self.max_wheel_accel)
+            if self.max_wheel_accel <= 0:
+                raise ValueError(
+                    f"max_wheel_accel must be > 0 rad/s^2 or None, got {self.max_wheel_accel}"
+                )
         angles = tuple(float(a) for a in self.wheel_angles)
         if len(angles) < 3:
             raise ValueError(
@@ -166,6 +177,7 @@ class RobotParams:
             body_radius=self.body_radius * body_factor,
             wheel_angles=self.wheel_angles,
             max_wheel_speed=self.max_wheel_speed,
+            max_wheel_accel=self.max_wheel_accel,
         )
 
 

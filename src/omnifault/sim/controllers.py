@@ -19,6 +19,7 @@ Every variant runs the detector, so false alarms are counted for all of them.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from time import perf_counter
@@ -29,7 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from omnifault.control import NMPCSettings, StepInfo, WaypointReference
 from omnifault.estimation import DetectorOutput, FaultDetector
-from omnifault.model import Obstacle, fault_vectors
+from omnifault.model import Obstacle, fault_vectors, step_exact
 from omnifault.sim.mission import Mission
 
 FloatArray = NDArray[np.float64]
@@ -238,7 +239,11 @@ class NMPCController:
         self._ref = WaypointReference(
             mission.waypoints, mission.start, self.planner.settings, tolerance=mission.tolerance
         )
-        self._u_prev = np.zeros(n)
+        # commands sent over the last latency + 1 periods, oldest first: the oldest is the one
+        # that took the robot to the pose measured now, the others are predicted forward
+        self._sent: deque[FloatArray] = deque(
+            [np.zeros(n)] * (mission.latency_steps + 1), maxlen=mission.latency_steps + 1
+        )
         self._started = False
         self._ones = np.ones(n)
         self._zeros = np.zeros(n)
@@ -250,8 +255,14 @@ class NMPCController:
             if z is not None and np.all(np.isfinite(z)):
                 self._x_meas = np.asarray(z, dtype=float)
             return self._x_meas, None
-        out = det.step(self._u_prev, z) if self._started else det.output()
+        out = det.step(self._sent[0], z) if self._started else det.output()
         return np.asarray(out.x_hat, dtype=float), out
+
+    def _ahead(self, x: FloatArray, gamma: FloatArray, offset: FloatArray) -> FloatArray:
+        """The pose now, from the (late) estimate and the commands sent since."""
+        for u in list(self._sent)[1:]:
+            x = step_exact(self.mission.params, x, u, self.mission.dt, gamma, offset)
+        return x
 
     def _fault(self, t: float, out: DetectorOutput | None) -> tuple[FloatArray, FloatArray, bool]:
         """``(gamma, offset, uncontrollable)`` of the planner's model at time ``t``."""
@@ -276,6 +287,8 @@ class NMPCController:
         x_hat, out = self._estimate(z)
         self._started = True
         gamma, offset, uncontrollable = self._fault(t, out)
+        if self.mission.latency_steps:
+            x_hat = self._ahead(x_hat, gamma, offset)
         r = ref.update(x_hat)
         if out is None:
             probs, mode, kind = self._no_probs, 0, ""
@@ -292,7 +305,7 @@ class NMPCController:
             return ControlStep(u=self._zeros, status=DONE, solve_ms=0.0, done=done, **common)
         if uncontrollable:
             # the robot is stopped and stays stopped: the mission cannot go on
-            self._u_prev = self._zeros
+            self._sent.append(self._zeros)
             pred = np.repeat(x_hat[None], self.planner.settings.horizon + 1, 0)
             return ControlStep(u=self._zeros, status=UNCONTROLLABLE, solve_ms=0.0,
                                predicted=pred, stop=True, done=done, **common)  # fmt: skip
@@ -300,7 +313,7 @@ class NMPCController:
         u, info = self.planner.make_step(x_hat, r, gamma, offset)
         solve_ms = (perf_counter() - t0) * 1e3
         u = np.asarray(u, dtype=float)
-        self._u_prev = u
+        self._sent.append(u)
         ref_next = info.reference[1] if info.reference.shape[0] > 1 else None
         return ControlStep(u=u, status=info.status, solve_ms=solve_ms, predicted=info.predicted,
                            reference=ref_next, done=done, **common)  # fmt: skip

@@ -48,24 +48,45 @@ def as_scenario(scenario: Scenario | dict[str, Any] | str) -> Scenario:
 
 def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
     """The plant a scenario asks for (kinematic by default, MuJoCo with ``plant: mujoco``)."""
-    mm = sc.plant.mismatch
+    pc = sc.plant
+    n = len(sc.robot.wheel_angles_deg)
+    factors = pc.mismatch.wheel_factors(n)
+    uniform = len(set(factors)) == 1
     true_params = sc.robot_params().scaled(
-        1.0 + mm.wheel_radius_pct / 100.0, 1.0 + mm.body_radius_pct / 100.0
+        factors[0] if uniform else 1.0, 1.0 + pc.mismatch.body_radius_pct / 100.0
     )
-    if sc.plant.type == "mujoco":
+    accel = pc.max_wheel_accel if pc.max_wheel_accel is not None else sc.robot.max_wheel_accel
+    if pc.type == "mujoco":
         try:
             from omnifault.sim.mujoco_plant import MujocoPlant
         except ImportError as err:  # pragma: no cover - depends on the optional extra
             raise ScenarioError(
                 f"plant: mujoco needs the 'mujoco' extra (pip install omnifault[mujoco]): {err}"
             ) from None
+        if not uniform or pc.slip.active or pc.motor_tau > 0:
+            raise ScenarioError(
+                "plant: mujoco models its own slip and motors: per-wheel radius errors, "
+                "plant.slip and plant.motor_tau apply to the kinematic plant only"
+            )
         return MujocoPlant(
-            true_params, sc.fault_schedule(), sc.dt, settings=sc.plant.mujoco_settings(), rng=rng,
+            true_params, sc.fault_schedule(), sc.dt, settings=pc.mujoco_settings(), rng=rng,
             wheel_std=sc.noise.wheel_std,
         )
     return KinematicPlant(
         true_params, sc.fault_schedule(), sc.dt, rng, wheel_std=sc.noise.wheel_std,
-        motor_tau=sc.plant.motor_tau,
+        motor_tau=pc.motor_tau, max_wheel_accel=accel,
+        wheel_factors=None if uniform else factors,
+        slip_random=pc.slip.random_pct / 100.0, slip_directional=pc.slip.directional_pct / 100.0,
+    )
+
+
+def make_sensor(sc: Scenario, rng: np.random.Generator) -> PoseSensor:
+    """The pose sensor of a scenario's ``noise`` block."""
+    nz = sc.noise
+    return PoseSensor(
+        nz.pose_std, rng, nz.dropout, latency_steps=nz.latency_steps,
+        outlier_prob=nz.outlier_prob, outlier_position=nz.outlier_position,
+        outlier_heading=nz.outlier_heading,
     )
 
 
@@ -151,7 +172,7 @@ class Simulator:
         )  # fmt: skip
         plant_ss, sensor_ss = np.random.SeedSequence(seed).spawn(2)
         plant = make_plant(sc, np.random.default_rng(plant_ss))
-        sensor = PoseSensor(sc.noise.pose_std, np.random.default_rng(sensor_ss), sc.noise.dropout)
+        sensor = make_sensor(sc, np.random.default_rng(sensor_ss))
         plant.reset(mission.start)
         z = sensor.measure(mission.start)
         ctrl.reset(mission, z)
@@ -238,8 +259,10 @@ def _detection(mission: Mission, ctrl: Controller, bound: bool) -> DetectionMetr
         # a free-spinning wheel has no kinematic model to bound against
         f0 = faults[0]
         g0, o0 = fault_vectors([f0], mission.n_wheels)
-        b = det.information_bound_s(f0.wheel, f0.time, gamma=g0, offset=o0)
-        bound_s = None if b is None or not math.isfinite(b) else float(b)
+        # with a late sensor the detector sees the onset that much later
+        late = mission.latency_steps * mission.dt
+        b = det.information_bound_s(f0.wheel, f0.time + late, gamma=g0, offset=o0)
+        bound_s = None if b is None or not math.isfinite(b) else float(b) + late
     return detection_metrics(
         det.decisions, faults, applicable=ctrl.scores_detection, kind=det.output().kind,
         bound_s=bound_s,

@@ -49,6 +49,9 @@ class Mission:
     pose_std, wheel_std
         Noise model handed to the detector: the estimator's own when set, else the scenario's
         sensor noise [m, m, rad] and [rad/s].
+    latency_steps : int
+        Pose measurements arrive this many control periods late; the controller knows it and
+        predicts the pose forward over the commands sent since.
     stop_at_goal : bool
         End the mission when the last waypoint is reached (``False``: hold there until
         ``steps`` have run, as a fixed-length benchmark needs).
@@ -68,6 +71,7 @@ class Mission:
     estimator: DetectorSettings = field(default_factory=DetectorSettings)
     pose_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
     wheel_std: float = 0.05
+    latency_steps: int = 0
     stop_at_goal: bool = True
 
     @classmethod
@@ -90,6 +94,7 @@ class Mission:
             estimator=est,
             pose_std=(float(pose_std[0]), float(pose_std[1]), float(pose_std[2])),
             wheel_std=est.wheel_std if est.wheel_std is not None else sc.noise.wheel_std,
+            latency_steps=sc.noise.latency_steps,
             stop_at_goal=stop_at_goal,
         )
 
