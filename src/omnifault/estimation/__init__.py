@@ -1,5 +1,10 @@
 """Fault detection and isolation: EKF, EKF bank with Bayesian mode probabilities, decision logic.
 
+Modules: :mod:`.ekf` (one filter), :mod:`.detector` (:class:`FaultDetector`, which runs
+:mod:`.bank`, :mod:`.probabilities`, :mod:`.decision` and :mod:`.free_wheel`), :mod:`.output`
+(what it reports), :mod:`.bound` and :mod:`.history` (the information bound on the delay),
+:mod:`.scoring` (decisions against true faults), :mod:`.settings`.
+
 >>> from omnifault.estimation import FaultDetector, DetectorSettings
 >>> from omnifault.model import RobotParams
 >>> det = FaultDetector(RobotParams(), dt=0.1, settings=DetectorSettings())
@@ -8,13 +13,10 @@
 """
 
 from omnifault.estimation.bound import divergence_curves, information_bound
-from omnifault.estimation.detector import (
-    STATUSES,
-    DetectorOutput,
-    FaultDecision,
-    FaultDetector,
-)
+from omnifault.estimation.decision import FaultDecision
+from omnifault.estimation.detector import FaultDetector, Phase
 from omnifault.estimation.ekf import EKF
+from omnifault.estimation.output import STATUSES, DetectorOutput, DetectorStatus
 from omnifault.estimation.scoring import DetectionScore, score_detection
 from omnifault.estimation.settings import DetectorSettings
 
@@ -24,8 +26,10 @@ __all__ = [
     "DetectionScore",
     "DetectorOutput",
     "DetectorSettings",
+    "DetectorStatus",
     "FaultDecision",
     "FaultDetector",
+    "Phase",
     "divergence_curves",
     "information_bound",
     "score_detection",

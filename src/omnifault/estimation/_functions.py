@@ -13,85 +13,22 @@ and the pose is propagated with the project's exact discretisation
 ``Q = G diag(wheel_var) G^T``.
 
 The functions take one packed input vector and return one packed output vector, and are called
-through CasADi's buffer interface (no argument conversion): one bank step of four hypotheses costs
-a few microseconds of evaluation.
+through CasADi's buffer interface (:mod:`omnifault.estimation._packed`, no argument conversion):
+one bank step of four hypotheses costs a few tens of microseconds of evaluation.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
 
 import casadi as ca
-import numpy as np
-from numpy.typing import NDArray
 
+from omnifault.estimation._packed import Compiled, Layout
 from omnifault.model import RobotParams, casadi_kinematics
-
-FloatArray = NDArray[np.float64]
 
 NX = 5  #: filter state size: pose (3) + gamma + offset of one wheel
 LOG_2PI = math.log(2.0 * math.pi)
-
-
-@dataclass(frozen=True)
-class Layout:
-    """Positions of named blocks (column-major ``rows x cols``) in a packed vector."""
-
-    slots: dict[str, tuple[int, int, int]]
-    size: int
-
-    @staticmethod
-    def of(blocks: list[tuple[str, int, int]]) -> Layout:
-        slots: dict[str, tuple[int, int, int]] = {}
-        off = 0
-        for name, rows, cols in blocks:
-            slots[name] = (off, rows, cols)
-            off += rows * cols
-        return Layout(slots, off)
-
-    def symbols(self, v: ca.SX) -> dict[str, ca.SX]:
-        return {
-            name: ca.reshape(v[off : off + r * c], r, c) for name, (off, r, c) in self.slots.items()
-        }
-
-    def views(self, buf: FloatArray) -> dict[str, FloatArray]:
-        """NumPy views ``(cols, rows)``: row ``h`` of a view is column ``h`` of the block."""
-        out = {}
-        for name, (off, r, c) in self.slots.items():
-            out[name] = buf[off : off + r * c].reshape(c, r)
-        return out
-
-
-class Compiled:
-    """A packed CasADi function evaluated in place on preallocated NumPy buffers."""
-
-    def __init__(self, fun: ca.Function, inp: Layout, out: Layout) -> None:
-        # the buffer interface moves nonzeros only: every entry must be structurally present
-        if fun.nnz_in(0) != inp.size or fun.nnz_out(0) != out.size:
-            raise RuntimeError(f"{fun.name()}: packed input/output must be dense")
-        self.fun = fun
-        self.inp_layout = inp
-        self.out_layout = out
-
-    def bind(self) -> tuple[dict[str, FloatArray], dict[str, FloatArray], Callable[[], None]]:
-        """Fresh buffers: ``(input views, output views, evaluate)``."""
-        ibuf = np.zeros(self.inp_layout.size)
-        obuf = np.zeros(self.out_layout.size)
-        buf, trigger = self.fun.buffer()
-        # the SWIG typemap takes the buffer and its size from one memoryview
-        buf.set_arg(0, memoryview(ibuf))  # type: ignore[call-arg, arg-type]
-        buf.set_res(0, memoryview(obuf))  # type: ignore[call-arg, arg-type]
-
-        def evaluate() -> None:
-            trigger()
-
-        # keep the buffers alive as long as the closure lives
-        evaluate.buffers = (buf, ibuf, obuf)  # type: ignore[attr-defined]
-        return self.inp_layout.views(ibuf), self.out_layout.views(obuf), evaluate
 
 
 def _chol3_inv(S: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -298,7 +235,3 @@ def update_function() -> Compiled:
     fun = ca.Function("ekf_update", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
     return Compiled(fun, inp, out)
 
-
-def as_matrix(view: Any, rows: int, cols: int) -> FloatArray:
-    """A column-major packed block as a proper ``rows x cols`` array (copy)."""
-    return np.asarray(view, dtype=float).reshape(cols, rows).T.copy()

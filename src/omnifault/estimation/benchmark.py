@@ -398,7 +398,7 @@ def _time_bank_update(
         t0 = clock()
         det.step(omega[k], z[k + 1])
         per[k] = clock() - t0
-    ev = det._eval
+    ev = det._bank.evaluate
     t0 = clock()
     for _ in range(steps):
         ev()

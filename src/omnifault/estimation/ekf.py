@@ -30,6 +30,7 @@ from omnifault.model.validation import (
 
 FloatArray = NDArray[np.float64]
 
+
 class EKF:
     """EKF over ``q = [x, y, phi]`` (plus ``[gamma_j, o_j]`` when ``estimate_wheel`` is set).
 
@@ -118,8 +119,9 @@ class EKF:
         self._theta_var = pstd**2 if estimate_wheel is not None else np.zeros(2)
         self._pf = predict_function(params)
         self._uf = update_function()
-        self._pi, self._po, self._peval = self._pf.bind()
-        self._ui, self._uo, self._ueval = self._uf.bind()
+        pb, ub = self._pf.bind(), self._uf.bind()
+        self._pi, self._po, self._peval = pb.inp, pb.out, pb.evaluate
+        self._ui, self._uo, self._ueval = ub.inp, ub.out, ub.evaluate
         self._pi["omega"][:] = 0.0
         self._pi["G"][0] = self.gamma
         self._pi["O"][0] = self.offset

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
-from omnifault.estimation.detector import FaultDecision
+from omnifault.estimation.decision import FaultDecision
 from omnifault.model import Fault
 
 

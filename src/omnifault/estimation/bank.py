@@ -1,0 +1,279 @@
+"""The bank of EKFs on the buffers of one compiled step, and the changes of its filters' models.
+
+Slots ``0..H-1`` of the bank are the hypotheses (``healthy``, then ``wheel j failed``); when the
+free-spinning test is on, slot ``H`` is one more filter for it (:mod:`.free_wheel`). One call of
+:func:`omnifault.estimation._functions.bank_function` predicts and updates every filter and
+computes the separations; :class:`FilterBank` owns its buffers and every write to them.
+
+Design
+------
+**Fault hypotheses that do not need the fault kind.** The filter of ``wheel j failed`` carries
+the wheel's effectiveness ``g_j`` and stuck offset ``o_j`` [rad/s] as augmented states (actual
+speed ``g_j omega_j + o_j``) with a Gaussian prior centred at the locked wheel ``(0, 0)``
+(``gamma_prior_std``, ``offset_prior_std``). The parameters enter the kinematics linearly through
+the wheel speed, so the augmented EKF is the Kalman estimator of ``(g_j, o_j)`` up to the heading
+nonlinearity, and its innovation likelihood is the Bayesian evidence of the hypothesis with the
+parameters marginalised. A locked wheel is then found almost as fast as with the paper's fixed
+``omega_j = 0`` model (the prior mean), while a stuck wheel or a partial loss is isolated as the
+right wheel too, and the same filter hands out ``gamma_hat`` and ``offset_hat`` afterwards - no
+hand-over transient. A grid of ``gamma`` values would need one filter per grid point (and a
+second grid dimension for the offset); a small random walk on ``(g_j, o_j)`` keeps the estimate
+adaptive. With ``estimate_gamma = estimate_offset = False`` the hypotheses are the paper's fixed
+locked-wheel models.
+
+**Restart of the dormant filters** (:meth:`FilterBank.restart`). A hypothesis resting at the
+floor (with the Markov prior: within ``restart_log_odds`` of its level) is restarted every sample
+from the decided filter's pose, and its fault parameters from their prior: the CUSUM restart for
+the states. Without it the filters of hypotheses that are false drift away from the robot (their
+model keeps predicting a stopped wheel), and when the fault does occur they need many samples to
+come back: another lock-in. A restarted filter predicts, after onset, exactly what the faulty
+robot does, so the evidence grows with the squared accumulated deviation of the decided filter.
+(A dormant hypothesis that is not restarted also lets its fault parameters settle on
+healthy-like values, from which it reacts slowly to a real fault: this is why the Markov prior
+restarts within 3 nats of its level.)
+
+**Model error.** ``speed_error_rel`` adds process noise proportional to the commanded wheel
+speeds. Without it a wheel radius 1 % off is enough for a fault hypothesis with a fitted
+``gamma`` to beat the healthy one persistently (a false alarm within seconds); 5 % keeps 1-3 %
+scale errors quiet for a few hundredths of a second of extra delay (see the benchmark's mismatch
+sweep).
+
+**After the first fault** (:meth:`FilterBank.rebase`, :meth:`FilterBank.follow_first`) the
+filter of every other wheel ``h`` models wheels ``j`` and ``h`` failed, wheel ``j`` at the
+decided filter's current estimate, and the nominal models of the separation follow.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from omnifault.estimation._functions import NX, bank_function
+from omnifault.estimation.settings import DetectorSettings
+from omnifault.model import RobotParams
+
+FloatArray = NDArray[np.float64]
+
+
+class BankStep(NamedTuple):
+    """Per-filter results of one bank step: views of one fresh copy of the output buffer.
+
+    ``ll`` and ``sep`` cover every filter of the bank (the hypotheses and the free-spinning
+    filter), the others the ``H`` hypotheses only.
+    """
+
+    ll: FloatArray  #: (B,) innovation log-likelihoods
+    sep: FloatArray  #: (B,) separation from the decided filter [nats]
+    lsep: FloatArray  #: (H,) its mean part [nats]
+    nis: FloatArray  #: (H,) normalised innovations squared
+    E: FloatArray  #: (H, 3) innovations
+    S: FloatArray  #: (H, 3, 3) innovation covariances
+
+
+class FilterBank:
+    """The bank's filters: states, covariances and models in the buffers of the compiled step.
+
+    Parameters
+    ----------
+    params : RobotParams
+        Geometry.
+    dt : float
+        Sample time [s].
+    settings : DetectorSettings
+        Noise, prior and random-walk settings.
+    pose_std : (3,) array
+        Pose measurement noise [m, m, rad].
+    wheel_std : float
+        Wheel-speed noise [rad/s].
+
+    Attributes
+    ----------
+    X : (B, 5) array
+        States ``[x, y, phi, g, o]`` of the filters (a view of the input buffer).
+    P : (B, 5, 5) array
+        Their covariances (column-major storage: each is the transpose, and symmetric).
+    free_slot : int or None
+        Slot of the free-spinning filter (None: not watched).
+    """
+
+    def __init__(
+        self,
+        params: RobotParams,
+        dt: float,
+        settings: DetectorSettings,
+        pose_std: FloatArray,
+        wheel_std: float,
+    ) -> None:
+        s = settings
+        n = params.n_wheels
+        H = n + 1
+        self.n, self.H = n, H
+        self.free_slot: int | None = H if (s.watch_free_wheel and s.estimate_offset) else None
+        B = self.B = H + 1 if self.free_slot is not None else H
+        self._theta_var = np.array(
+            [s.gamma_prior_std**2 if s.estimate_gamma else 0.0,
+             s.offset_prior_std**2 if s.estimate_offset else 0.0]
+        )
+        self._theta_q = np.array(
+            [s.gamma_walk_std**2 * dt if s.estimate_gamma else 0.0,
+             s.offset_walk_std**2 * dt if s.estimate_offset else 0.0]
+        )
+        self._free_q = s.free_walk_std**2 * dt
+        # restart covariances: a hypothesis' parameters from their prior, the free-spinning
+        # filter's gamma pinned at 0 and its offset from the offset prior
+        self._P_restart = np.zeros((H, NX, NX))
+        self._P_restart[1:, 3:, 3:] = np.diag(self._theta_var)
+        self._P0_free = np.zeros((NX, NX))
+        self._P0_free[4, 4] = s.offset_prior_std**2
+        compiled = bank_function(params, B)
+        b = compiled.bind()
+        self.evaluate = b.evaluate
+        inp = b.inp
+        self.X = inp["X"]
+        self.P = inp["P"].reshape(B, NX, NX)
+        self._G, self._O, self._Sel, self._qth = inp["G"], inp["O"], inp["Sel"], inp["qth"]
+        self._ref, self._omega, self._qw = inp["ref"][0], inp["omega"][0], inp["qw"][0]
+        self._z, self._Anom = inp["z"][0], inp["Anom"]
+        self._qw0 = wheel_std**2
+        self._rel = s.speed_error_rel
+        self._qw[:] = self._qw0
+        inp["qfloor"][0] = s.process_noise_floor**2
+        inp["dt"][0] = dt
+        inp["r2"][0] = np.asarray(pose_std) ** 2
+        inp["thvar"][0] = self._theta_var
+        # nominal wheel speeds of each filter for the separation: its parameters at the prior
+        self._Gnom = np.ones((B, n))
+        self._Onom = np.zeros((B, n))
+        # X and P lead the input; (Xp, Pp) and (Xu, Pu) are consecutive in the output
+        ilay, olay = compiled.inp_layout, compiled.out_layout
+        self._state = b.ibuf[ilay.span("X", "P")]
+        self._predicted = b.obuf[olay.span("Xp", "Pp")]
+        self._updated = b.obuf[olay.span("Xu", "Pu")]
+        self._results = b.obuf[olay.span("E", "LSEP")]
+        base = olay.slots["E"][0]
+        at = {k: olay.slots[k][0] - base for k in ("E", "S", "NIS", "LL", "SEP", "LSEP")}
+        self._cut = (
+            slice(at["LL"], at["LL"] + B),
+            slice(at["SEP"], at["SEP"] + B),
+            slice(at["LSEP"], at["LSEP"] + H),
+            slice(at["NIS"], at["NIS"] + H),
+            slice(at["E"], at["E"] + 3 * H),
+            slice(at["S"], at["S"] + 9 * H),
+        )
+
+    def reset(self, q: FloatArray, Pq: FloatArray) -> None:
+        """Every filter at pose ``q`` (3,) with pose covariance ``Pq`` (3, 3), parameters at
+        their prior, every hypothesis' own model; the healthy filter decided."""
+        H = self.H
+        self._G[:] = 1.0
+        self._O[:] = 0.0
+        self._Sel[:] = 0.0
+        self._Gnom[:] = 1.0
+        self._Onom[:] = 0.0
+        for j in range(1, H):
+            self._Sel[j, j - 1] = 1.0
+            self._Gnom[j, j - 1] = 0.0
+        self._qth[:] = 0.0
+        self._qth[1:H] = self._theta_q
+        self.decide(0)
+        X, P = self.X, self.P
+        X[:, :3] = q
+        X[:, 3:] = 0.0
+        P[:] = 0.0
+        P[:, :3, :3] = Pq
+        P[1:H, 3:, 3:] = np.diag(self._theta_var)
+
+    def restart(self, slots: list[int], ref: int) -> None:
+        """Restart the hypotheses ``slots`` from filter ``ref``'s pose and pose covariance, their
+        fault parameters from the prior (the CUSUM restart of the states)."""
+        X, P = self.X, self.P
+        X[slots, :3] = X[ref, :3]
+        X[slots, 3:] = 0.0
+        P[slots] = self._P_restart[slots]
+        P[slots, :3, :3] = P[ref, :3, :3]
+
+    def restart_free(self, ref: int, wheel_index: int, omega_j: float) -> None:
+        """Restart the free-spinning filter at filter ``ref``'s pose and its speed of the wheel
+        (0-based ``wheel_index``, commanded ``omega_j`` [rad/s])."""
+        F = self.free_slot
+        X, P = self.X, self.P
+        X[F, :3] = X[ref, :3]
+        X[F, 3] = 0.0
+        X[F, 4] = X[ref, 3] * omega_j + X[ref, 4]
+        P[F] = self._P0_free
+        P[F, :3, :3] = P[ref, :3, :3]
+
+    def follow_first(self, slot: int) -> None:
+        """Second-fault filters (and their nominal models) take the first decided wheel at filter
+        ``slot``'s current estimate."""
+        j = slot - 1
+        g, o = self.X[slot, 3], self.X[slot, 4]
+        self._G[1:, j] = g
+        self._O[1:, j] = o
+        self._Gnom[1:, j] = g
+        self._Onom[1:, j] = o
+
+    def step(self, omega: FloatArray, z: FloatArray | None, ref: int) -> BankStep:
+        """Predict every filter with the command ``omega`` (n,) [rad/s] and update it with the pose
+        ``z`` (3,); ``None`` keeps the prediction. ``ref`` is the decided filter."""
+        self._omega[:] = omega
+        qw = self._qw
+        np.multiply(omega, self._rel, out=qw)
+        np.multiply(qw, qw, out=qw)
+        qw += self._qw0
+        np.multiply(self._Gnom, omega, out=self._Anom)
+        np.add(self._Anom, self._Onom, out=self._Anom)
+        self._z[:] = z if z is not None else self.X[ref, :3]
+        self.evaluate()
+        self._state[:] = self._predicted if z is None else self._updated
+        r = self._results.copy()
+        H = self.H
+        c = self._cut
+        return BankStep(
+            r[c[0]], r[c[1]], r[c[2]], r[c[3]], r[c[4]].reshape(H, 3), r[c[5]].reshape(H, 3, 3)
+        )
+
+    def decide(self, slot: int) -> None:
+        """Filter ``slot`` is the decided one: the separations are taken from it."""
+        self._ref[:] = 0.0
+        self._ref[slot] = 1.0
+
+    def rebase(self, slot: int) -> None:
+        """Nominal models after the first decision (filter ``slot``): every other wheel locked in
+        addition to that wheel at its estimate."""
+        j = slot - 1
+        Gnom, Onom = self._Gnom, self._Onom
+        Gnom[:] = 1.0
+        Onom[:] = 0.0
+        for h in range(1, self.H):
+            if h != slot:
+                Gnom[h, h - 1] = 0.0
+        Gnom[1:, j] = self.X[slot, 3]
+        Onom[1:, j] = self.X[slot, 4]
+
+    def start_free_filter(self, wheel_index: int) -> None:
+        """The free-spinning filter models the wheel (0-based): ``g`` pinned at 0, fast offset."""
+        F, j = self.free_slot, wheel_index
+        self._Sel[F] = 0.0
+        self._Sel[F, j] = 1.0
+        self._G[F] = 1.0
+        self._G[F, j] = 0.0
+        self._O[F] = 0.0
+        self._qth[F] = (0.0, self._free_q)
+
+    def free_takes_over(self, ref: int) -> None:
+        """The decided filter ``ref`` takes the free-spinning filter's state and model over."""
+        F = self.free_slot
+        self.X[ref] = self.X[F]
+        self.P[ref] = self.P[F]
+        self._qth[ref] = (0.0, self._free_q)
+
+    def filter_state(self, slot: int) -> tuple[FloatArray, FloatArray]:
+        """Copies of the state (5,) and covariance (5, 5) of filter ``slot``."""
+        return self.X[slot].copy(), self.P[slot].T.copy()
+
+    def pose(self, slot: int) -> FloatArray:
+        """Pose (3,) of filter ``slot`` (a view)."""
+        return self.X[slot, :3]
