@@ -17,11 +17,12 @@ from omnifault.estimation.decision import FaultDecision
 from omnifault.estimation.detector import FaultDetector, Phase
 from omnifault.estimation.ekf import EKF
 from omnifault.estimation.output import STATUSES, DetectorOutput, DetectorStatus
-from omnifault.estimation.scoring import DetectionScore, score_detection
+from omnifault.estimation.scoring import ONSET_TOLERANCE_S, DetectionScore, score_detection
 from omnifault.estimation.settings import DetectorSettings
 
 __all__ = [
     "EKF",
+    "ONSET_TOLERANCE_S",
     "STATUSES",
     "DetectionScore",
     "DetectorOutput",

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from omnifault.estimation.detector import FaultDetector
+from omnifault.estimation.scoring import score_detection
 from omnifault.estimation.settings import DetectorSettings
 from omnifault.model import (
     Fault,
@@ -248,18 +249,16 @@ def run_once(
         rest_undetermined=rest_und,
         step_us=elapsed / max(K, 1) * 1e6,
     )
-    decs = det.decisions
+    sc = score_detection(det.decisions, [] if fault is None else [fault])
+    res.false_alarms = sc.false_alarms
     if fault is None:
-        res.false_alarms = len(decs)
         return res
     k_on = min(int(math.floor(fault.time / dt + 1e-9)), K - 1)
     res.onset_wheel_speed = float(abs(omega[k_on, fault.index]))
-    res.false_alarms = sum(1 for d in decs if d.time_s < fault.time - 1e-9)
-    late = [d for d in decs if d.time_s >= fault.time - 1e-9]
-    if late:
-        res.delay_s = late[0].time_s - fault.time
-        res.wheel = late[0].wheel
-        if late[0].wheel == fault.wheel and len(det.decisions) >= 1:
+    if sc.detected:
+        res.delay_s = sc.delay_s
+        res.wheel = sc.wheel
+        if sc.correct_wheel:
             o = det.output()
             j = fault.index
             res.gamma_hat = float(o.gamma_hat[j])
@@ -306,9 +305,10 @@ def mismatch_sweep(
                 det.reset(z[0])
                 for k in range(K):
                     det.step(om[k], z[k + 1])
-                if det.decisions:
+                sc = score_detection(det.decisions, [])
+                if sc.first_false_alarm_s is not None:
                     fa_runs += 1
-                    first_fa.append(det.decisions[0].time_s)
+                    first_fa.append(sc.first_false_alarm_s)
                 for w in (1, 2, 3):
                     f = Fault(wheel=w, time=20.0 + 0.037 * w)
                     Kf = 280
@@ -318,9 +318,9 @@ def mismatch_sweep(
                     det.reset(z[0])
                     for k in range(Kf):
                         det.step(om[k], z[k + 1])
-                    late = [d for d in det.decisions if d.time_s >= f.time]
-                    if late and late[0].wheel == w and not len(det.decisions) > len(late):
-                        delays.append(late[0].time_s - f.time)
+                    sc = score_detection(det.decisions, [f])
+                    if sc.correct_wheel and sc.false_alarms == 0 and sc.delay_s is not None:
+                        delays.append(sc.delay_s)
                     elif abs(om[200, w - 1]) >= TARGET_WHEEL_SPEED:
                         wrong += 1
             rows.append({
