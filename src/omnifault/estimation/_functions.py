@@ -125,9 +125,10 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     Packed inputs: ``X (5,H), P (25,H), omega (n), G, O, Sel (n,H)`` (base fault vectors and the
     one-hot estimated wheel of each hypothesis), ``qw (n)`` wheel-speed variances, ``qfloor (3)``,
     ``qth (2,H)`` random-walk variances of ``g, o`` per sample, ``dt``, ``z (3)``, ``r2 (3)``
-    measurement variances, ``ref (H)`` one-hot decided hypothesis, ``Anom (n,H)`` nominal wheel
-    speeds of each hypothesis (its parameters at their prior mean) for the separation,
-    ``thvar (2)`` prior variances of ``g, o``.
+    measurement variances, ``ref (H)`` one-hot decided hypothesis, ``Gnom, Onom (n,H)`` nominal
+    fault vectors of each hypothesis (its parameters at their prior mean) for the separation,
+    ``thvar (2)`` prior variances of ``g, o``, ``rel`` the relative wheel-speed error: the
+    wheel-speed variances in force are ``qw + (rel * omega)^2``.
 
     Packed outputs: predicted ``Xp, Pp``, updated ``Xu, Pu``, innovations ``E (3,H)``,
     ``S (9,H)``, ``NIS, LL (1,H)``, ``SEP (1,H)``: the KL divergence [nats]
@@ -140,17 +141,21 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     kin = casadi_kinematics(params).step_jacobians
     inp = Layout.of(
         _common_inputs(n, H)
-        + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Anom", n, H), ("thvar", 2, 1)]
+        + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Gnom", n, H), ("Onom", n, H),
+           ("thvar", 2, 1), ("rel", 1, 1)]
     )
     v = ca.SX.sym("inp", inp.size)
     a = inp.symbols(v)
+    # model error: process noise proportional to the commanded speeds
+    rel_w = a["rel"] * a["omega"]
+    qw = a["qw"] + rel_w * rel_w
     outs: dict[str, list[ca.SX]] = {k: [] for k in ["Xp", "Pp", "Xu", "Pu", "E", "S", "NIS", "LL"]}
     act = []
     for h in range(H):
         x = a["X"][:, h]
         P = ca.reshape(a["P"][:, h], NX, NX)
         xn, Pn, _F, _Q, ah = _predict_sym(
-            kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], a["qw"],
+            kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], qw,
             a["qfloor"], a["qth"][:, h], a["dt"],
         )
         xu, Pu, e, S, nis, ll = _update_sym(xn, Pn, a["z"], a["r2"])
@@ -171,7 +176,8 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
     sep, lsep = [], []
     for h in range(H):
-        qh, _Jq, Ja = kin(Xref[0:3], a["Anom"][:, h], ones, zeros, a["dt"])
+        a_nom = a["Gnom"][:, h] * a["omega"] + a["Onom"][:, h]
+        qh, _Jq, Ja = kin(Xref[0:3], a_nom, ones, zeros, a["dt"])
         d = qh - q_ref_next
         d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
         quad = ca.mtimes([d.T, Sinv, d])

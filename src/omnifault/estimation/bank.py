@@ -127,6 +127,7 @@ class FilterBank:
         self._P_restart[1:, 3:, 3:] = np.diag(self._theta_var)
         self._P0_free = np.zeros((NX, NX))
         self._P0_free[4, 4] = s.offset_prior_std**2
+        self._runs: dict[tuple[int, ...], list[slice]] = {}
         compiled = bank_function(params, B)
         b = compiled.bind()
         self.evaluate = b.evaluate
@@ -134,18 +135,15 @@ class FilterBank:
         self.X = inp["X"]
         self.P = inp["P"].reshape(B, NX, NX)
         self._G, self._O, self._Sel, self._qth = inp["G"], inp["O"], inp["Sel"], inp["qth"]
-        self._ref, self._omega, self._qw = inp["ref"][0], inp["omega"][0], inp["qw"][0]
-        self._z, self._Anom = inp["z"][0], inp["Anom"]
-        self._qw0 = wheel_std**2
-        self._rel = s.speed_error_rel
-        self._qw[:] = self._qw0
+        self._ref, self._omega, self._z = inp["ref"][0], inp["omega"][0], inp["z"][0]
+        # nominal fault vectors of each filter for the separation: its parameters at the prior
+        self._Gnom, self._Onom = inp["Gnom"], inp["Onom"]
+        inp["qw"][0] = wheel_std**2
+        inp["rel"][0] = s.speed_error_rel
         inp["qfloor"][0] = s.process_noise_floor**2
         inp["dt"][0] = dt
         inp["r2"][0] = np.asarray(pose_std) ** 2
         inp["thvar"][0] = self._theta_var
-        # nominal wheel speeds of each filter for the separation: its parameters at the prior
-        self._Gnom = np.ones((B, n))
-        self._Onom = np.zeros((B, n))
         # X and P lead the input; (Xp, Pp) and (Xu, Pu) are consecutive in the output
         ilay, olay = compiled.inp_layout, compiled.out_layout
         self._state = b.ibuf[ilay.span("X", "P")]
@@ -186,13 +184,19 @@ class FilterBank:
         P[1:H, 3:, 3:] = np.diag(self._theta_var)
 
     def restart(self, slots: list[int], ref: int) -> None:
-        """Restart the hypotheses ``slots`` from filter ``ref``'s pose and pose covariance, their
-        fault parameters from the prior (the CUSUM restart of the states)."""
-        X, P = self.X, self.P
-        X[slots, :3] = X[ref, :3]
-        X[slots, 3:] = 0.0
-        P[slots] = self._P_restart[slots]
-        P[slots, :3, :3] = P[ref, :3, :3]
+        """Restart the hypotheses ``slots`` (ascending) from filter ``ref``'s pose and pose
+        covariance, their fault parameters from the prior (the CUSUM restart of the states)."""
+        X, P, P0 = self.X, self.P, self._P_restart
+        key = tuple(slots)
+        runs = self._runs.get(key)
+        if runs is None:
+            runs = self._runs[key] = _consecutive_runs(slots)
+        for run in runs:
+            # basic slices: a fancy index costs several times more at these sizes
+            X[run, :3] = X[ref, :3]
+            X[run, 3:] = 0.0
+            P[run] = P0[run]
+            P[run, :3, :3] = P[ref, :3, :3]
 
     def restart_free(self, ref: int, wheel_index: int, omega_j: float) -> None:
         """Restart the free-spinning filter at filter ``ref``'s pose and its speed of the wheel
@@ -219,12 +223,6 @@ class FilterBank:
         """Predict every filter with the command ``omega`` (n,) [rad/s] and update it with the pose
         ``z`` (3,); ``None`` keeps the prediction. ``ref`` is the decided filter."""
         self._omega[:] = omega
-        qw = self._qw
-        np.multiply(omega, self._rel, out=qw)
-        np.multiply(qw, qw, out=qw)
-        qw += self._qw0
-        np.multiply(self._Gnom, omega, out=self._Anom)
-        np.add(self._Anom, self._Onom, out=self._Anom)
         self._z[:] = z if z is not None else self.X[ref, :3]
         self.evaluate()
         self._state[:] = self._predicted if z is None else self._updated
@@ -277,3 +275,16 @@ class FilterBank:
     def pose(self, slot: int) -> FloatArray:
         """Pose (3,) of filter ``slot`` (a view)."""
         return self.X[slot, :3]
+
+
+def _consecutive_runs(slots: list[int]) -> list[slice]:
+    """Ascending ``slots`` as slices of consecutive slots: ``[0, 1, 3] -> [0:2, 3:4]``."""
+    runs: list[slice] = []
+    start = prev = slots[0]
+    for h in slots[1:]:
+        if h != prev + 1:
+            runs.append(slice(start, prev + 1))
+            start = h
+        prev = h
+    runs.append(slice(start, prev + 1))
+    return runs

@@ -36,6 +36,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -106,8 +107,7 @@ class FirstFault:
     frozen_hat: tuple[float, float] | None = None
 
 
-@dataclass(frozen=True)
-class FaultEstimate:
+class FaultEstimate(NamedTuple):
     """What the controller should use now: fault vectors ``gamma, offset`` (n,) and the kind of
     the decided fault (None while healthy). Fresh arrays at every step."""
 

@@ -55,17 +55,17 @@ def apply_floor(logp: list[float], log_eps: float) -> list[float]:
     """
     if log_eps == -math.inf or min(logp) >= log_eps:
         return logp
-    out = list(logp)
+    out = logp
     low = [x < log_eps for x in out]
     eps = math.exp(log_eps)
     for _ in range(len(out)):
         rest = [x for x, lo in zip(out, low, strict=True) if not lo]
-        shift = math.log(1.0 - eps * sum(low)) - logsumexp(rest)
+        shift = math.log(1.0 - eps * low.count(True)) - logsumexp(rest)
         out = [log_eps if lo else x + shift for x, lo in zip(out, low, strict=True)]
-        new = [x < log_eps and not lo for x, lo in zip(out, low, strict=True)]
-        if not any(new):
+        # the entries on the floor are log_eps itself: below it are only newly low ones
+        if min(out) >= log_eps:
             break
-        low = [a or b for a, b in zip(low, new, strict=True)]
+        low = [lo or x < log_eps for x, lo in zip(out, low, strict=True)]
     return out
 
 
@@ -156,12 +156,10 @@ class ModeProbabilities:
         if all([f for h, f in enumerate(frozen) if h != ref]):
             return False
         llr = ll[ref]
-        ll = [llr if f else x for x, f in zip(ll, frozen, strict=True)]
-        lp = self._markov_prior(frozen) if self.markov else self.log_p
-        lp = [a + b for a, b in zip(lp, ll, strict=True)]
+        prior = self._markov_prior(frozen) if self.markov else self.log_p
+        lp = [a + (llr if f else b) for a, b, f in zip(prior, ll, frozen, strict=True)]
         c = logsumexp(lp)
-        lp = [a - c for a in lp]
-        self.log_p = apply_floor(lp, self._log_floor)
+        self.log_p = apply_floor([a - c for a in lp], self._log_floor)
         return True
 
     def _markov_prior(self, frozen: Sequence[bool]) -> list[float]:
