@@ -31,7 +31,7 @@ NX = 5  #: filter state size: pose (3) + gamma + offset of one wheel
 LOG_2PI = math.log(2.0 * math.pi)
 
 
-def _chol3_inv(S: ca.SX) -> tuple[ca.SX, ca.SX]:
+def chol3_inv(S: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Inverse and log-determinant of a 3x3 SPD matrix through its Cholesky factor."""
     l11 = ca.sqrt(S[0, 0])
     l21 = S[1, 0] / l11
@@ -92,7 +92,7 @@ def _update_sym(
     e = ca.vertcat(e[0], e[1], ca.atan2(ca.sin(e[2]), ca.cos(e[2])))
     R = ca.diag(r2)
     S = _sym(Pn[0:3, 0:3] + R)
-    Sinv, logdet = _chol3_inv(S)
+    Sinv, logdet = chol3_inv(S)
     K = ca.mtimes(Pn[:, 0:3], Sinv)
     Hm = ca.horzcat(ca.DM.eye(3), ca.DM.zeros(3, NX - 3))
     IKH = ca.DM.eye(NX) - ca.mtimes(K, Hm)
@@ -171,7 +171,7 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     Xref = ca.mtimes(a["X"], ref)
     a_ref = ca.mtimes(ca.horzcat(*act), ref)
     S_ref = ca.reshape(ca.mtimes(ca.horzcat(*outs["S"]), ref), 3, 3)
-    Sinv, logdet_ref = _chol3_inv(S_ref)
+    Sinv, logdet_ref = chol3_inv(S_ref)
     ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
     q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
     sep, lsep = [], []
@@ -185,7 +185,7 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
         s_h = a["Sel"][:, h]
         B = ca.horzcat(ca.mtimes(Ja, s_h * a["omega"]), ca.mtimes(Ja, s_h))
         S_h = S_ref + ca.mtimes([B, ca.diag(a["thvar"]), B.T])
-        _Sh_inv, logdet_h = _chol3_inv(_sym(S_h))
+        _Sh_inv, logdet_h = chol3_inv(_sym(S_h))
         tr = ca.trace(ca.mtimes(Sinv, S_h))
         sep.append(0.5 * (tr - 3 + quad + logdet_ref - logdet_h))
         lsep.append(0.5 * quad)

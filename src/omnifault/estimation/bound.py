@@ -21,6 +21,15 @@ The noise model is the true one (wheel-speed noise and the floor, without the de
 ``speed_error_rel`` allowance), and the alternatives are known exactly (healthy and the other
 locked wheels), which no detector that must also cover stuck and partial wheels can do better
 than: the bound is optimistic.
+
+Computation (:func:`divergence_curves`): the per-sample differences ``d_k`` of every
+alternative are batched over the samples with NumPy (the exact steps of
+:func:`omnifault.model.step_exact` on arrays). The recursion over time - the Riccati recursion
+of ``P``, with the Jacobians ``F_k``, ``G_k`` of the recorded poses and commands, and that of
+every ``e_k`` - is sequential; it runs as one compiled CasADi function of :data:`CHUNK_STEPS`
+samples (built once per geometry and number of alternatives, some 10 ms) called over the record
+chunk by chunk: about 2 microseconds per recorded sample. Nothing is computed while the detector
+runs: it only records (:mod:`.history`).
 """
 
 from __future__ import annotations
@@ -28,15 +37,19 @@ from __future__ import annotations
 import math
 from functools import lru_cache
 
+import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from omnifault.estimation._functions import chol3_inv
+from omnifault.estimation._packed import Compiled, Layout
 from omnifault.estimation.history import HistoryView
 from omnifault.model import RobotParams, casadi_kinematics, mode_gamma, step_exact, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
-_kinematics = lru_cache(maxsize=32)(casadi_kinematics)
+#: Samples per call of the compiled recursion (longer: fewer calls, slower first build).
+CHUNK_STEPS = 32
 
 
 def divergence_curves(
@@ -68,56 +81,156 @@ def divergence_curves(
         g_true = np.ones(n) if gamma is None else np.asarray(gamma, dtype=float).reshape(n)
         o_true = np.zeros(n) if offset is None else np.asarray(offset, dtype=float).reshape(n)
     alts = [m for m in range(n + 1) if m != true_mode]
-    G_alt = np.array([mode_gamma(m, n) for m in alts])
     t = history.t
     start = int(np.searchsorted(t, onset_time_s, side="right"))
-    M = max(t.size - start, 0)
-    cum_out = np.zeros((M, len(alts)))
-    if M == 0:
-        return np.zeros(0), cum_out, alts
-    jac = _kinematics(params).step_jacobians
-    ones, zeros = np.ones(n), np.zeros(n)
-    e_post = np.zeros((len(alts), 3))
-    cum = np.zeros(len(alts))
-    eye = np.eye(3)
-    Qf = eye * process_noise_floor**2
-    # Riccati recursion of the healthy model up to the onset ...
-    P_post = history.P0.copy()
-    for k in range(start):
-        _, F, G = jac(history.q_prev[k], history.omega[k], ones, zeros, dt)
-        F, G = np.asarray(F), np.asarray(G)
-        Pp = F @ P_post @ F.T + G @ G.T * wheel_std**2 + Qf
-        if history.used[k]:
-            P_post = Pp - Pp @ np.linalg.solve(Pp + R, Pp)
-        else:
-            P_post = Pp
-    # ... then of the true model, with the difference of the predicted measurements
-    for m, k in enumerate(range(start, t.size)):
-        q = history.q_prev[k]
-        w = history.omega[k]
-        lead = onset_time_s - (t[k] - dt)
-        split = lead > 1e-12
-        q_mid = step_exact(params, q, w, lead) if split else q
-        rest = dt - lead if split else dt
-        q_true = np.asarray(step_exact(params, q_mid, w, rest, g_true, o_true), dtype=float)
-        _, F, G = jac(q, g_true * w + o_true, ones, zeros, dt)
-        F, G = np.asarray(F), np.asarray(G)
-        Pp = F @ P_post @ F.T + G @ G.T * wheel_std**2 + Qf
-        Sinv = np.linalg.inv(Pp + R)
-        K = Pp @ Sinv
-        for i, g_alt in enumerate(G_alt):
-            # the alternative fault starts at the same onset
-            d = q_true - np.asarray(step_exact(params, q_mid, w, rest, g_alt), dtype=float)
-            d[2] = float(wrap_angle(d[2]))
-            e = F @ e_post[i] + d
-            if history.used[k]:
-                cum[i] += 0.5 * float(e @ Sinv @ e)
-                e_post[i] = (eye - K) @ e
-            else:
-                e_post[i] = e
-        P_post = (eye - K) @ Pp if history.used[k] else Pp
-        cum_out[m] = cum
-    return t[start:] - onset_time_s, cum_out, alts
+    if t.size - start <= 0:
+        return np.zeros(0), np.zeros((0, len(alts))), alts
+    G_alt = np.array([mode_gamma(m, n) for m in alts])
+    # the difference of the predictions is zero up to the onset
+    D = np.zeros((t.size, len(alts), 3))
+    D[start:] = _prediction_differences(
+        params, dt, history, start, onset_time_s, g_true, o_true, G_alt
+    )
+    # the Jacobians of the healthy model up to the onset, of the true model after it
+    a = history.omega.copy()
+    a[start:] = g_true * a[start:] + o_true
+    kl = _recursion(params, dt, R, history, a, D, wheel_std, process_noise_floor)
+    return t[start:] - onset_time_s, np.cumsum(kl[start:], axis=0), alts
+
+
+def _prediction_differences(
+    params: RobotParams,
+    dt: float,
+    history: HistoryView,
+    start: int,
+    onset_time_s: float,
+    g_true: FloatArray,
+    o_true: FloatArray,
+    G_alt: FloatArray,
+) -> FloatArray:
+    """``d_k`` (M, A, 3) of the samples from ``start`` on: one exact step of the true model minus
+    one of each alternative, from the recorded pose; an interval containing the onset is healthy
+    up to it (both models start at the same onset)."""
+    q = history.q_prev[start:].T
+    w = history.omega[start:].T
+    lead = onset_time_s - (history.t[start:] - dt)
+    split = lead > 1e-12
+    q_mid = np.where(split, step_exact(params, q, w, np.where(split, lead, 0.0)), q)
+    rest = np.where(split, dt - lead, dt)
+    q_true = np.asarray(
+        step_exact(params, q_mid, w, rest, g_true[:, None], o_true[:, None]), dtype=float
+    )
+    D = np.empty((q.shape[1], len(G_alt), 3))
+    for i, g_alt in enumerate(G_alt):
+        d = q_true - np.asarray(step_exact(params, q_mid, w, rest, g_alt[:, None]), dtype=float)
+        d[2] = wrap_angle(d[2])
+        D[:, i] = d.T
+    return D
+
+
+def _recursion(
+    params: RobotParams,
+    dt: float,
+    R: FloatArray,
+    history: HistoryView,
+    a: FloatArray,
+    D: FloatArray,
+    wheel_std: float,
+    process_noise_floor: float,
+) -> FloatArray:
+    """Per-sample KL divergences (K, A) [nats] of the recursion over the whole record.
+
+    ``a`` (K, n) are the wheel speeds of each sample's Jacobians, ``D`` (K, A, 3) the prediction
+    differences; the compiled chunk runs :data:`CHUNK_STEPS` samples per call, the last chunk
+    padded with samples that only follow the record.
+    """
+    K, A = D.shape[0], D.shape[1]
+    C = CHUNK_STEPS
+    b = _chunk_function(params, A, C).bind()
+    inp, out = b.inp, b.out
+    inp["P"][0] = history.P0.ravel(order="F")
+    inp["R"][0] = np.asarray(R, dtype=float).ravel(order="F")
+    inp["qw"][0] = wheel_std**2
+    inp["qfloor"][0] = process_noise_floor**2
+    inp["dt"][0] = dt
+    q, w, used, d = inp["q"], inp["a"], inp["used"][:, 0], inp["D"]
+    D2 = D.reshape(K, 3 * A)
+    kl = np.empty((K, A))
+    for k0 in range(0, K, C):
+        m = min(C, K - k0)
+        if m < C:
+            q[m:], w[m:], used[m:], d[m:] = 0.0, 0.0, 0.0, 0.0
+        q[:m] = history.q_prev[k0 : k0 + m]
+        w[:m] = a[k0 : k0 + m]
+        used[:m] = history.used[k0 : k0 + m]
+        d[:m] = D2[k0 : k0 + m]
+        b.evaluate()
+        kl[k0 : k0 + m] = out["KL"][:m]
+        inp["P"][:] = out["P"]
+        inp["E"][:] = out["E"]
+    return kl
+
+
+def _sample_function(params: RobotParams, A: int) -> ca.Function:
+    """One sample of the recursion: ``(P, E, R, qw, qfloor, dt, q, a, used, D) -> (P, E, KL)``.
+
+    ``P`` (3, 3) and ``E`` (3, A) after the previous sample; ``q`` (3) the pose and ``a`` (n) the
+    wheel speeds of the Jacobians ``F``, ``G``; ``D`` (3, A) the prediction differences; ``KL``
+    (A) the divergences, 0 unless ``used``.
+    """
+    n = params.n_wheels
+    kin = casadi_kinematics(params).step_jacobians
+    P, E = ca.SX.sym("P", 3, 3), ca.SX.sym("E", 3, A)
+    R, D = ca.SX.sym("R", 3, 3), ca.SX.sym("D", 3, A)
+    qw, qfloor, dt, used = ca.SX.sym("qw"), ca.SX.sym("qfloor"), ca.SX.sym("dt"), ca.SX.sym("used")
+    q, a = ca.SX.sym("q", 3), ca.SX.sym("a", n)
+    eye = ca.DM.eye(3)
+    _q, F, G = kin(q, a, ca.DM.ones(n), ca.DM.zeros(n), dt)
+    Pp = ca.mtimes([F, P, F.T]) + ca.mtimes(G, G.T) * qw + qfloor * eye
+    Sinv, _logdet = chol3_inv(0.5 * (Pp + Pp.T) + R)
+    K = ca.mtimes(Pp, Sinv)
+    e = ca.mtimes(F, E) + D
+    kl = used * 0.5 * ca.sum1(e * ca.mtimes(Sinv, e)).T
+    IK = eye - used * K
+    return ca.Function(
+        "bound_sample", [P, E, R, qw, qfloor, dt, q, a, used, D],
+        [ca.mtimes(IK, Pp), ca.mtimes(IK, e), kl],
+    )
+
+
+@lru_cache(maxsize=16)
+def _chunk_function(params: RobotParams, A: int, C: int) -> Compiled:
+    """``C`` samples of the linearised Kalman recursion with ``A`` prediction differences.
+
+    Packed inputs: ``P (9)`` pose covariance after the previous sample, ``E (3,A)`` the
+    differences ``(I - K) e`` after it, ``R (9)``, ``qw`` wheel-speed variance, ``qfloor``
+    process-noise floor variance, ``dt``; per sample ``q (3,C)`` the pose and ``a (n,C)`` the
+    wheel speeds of the Jacobians, ``used (1,C)`` the measurement was used, ``D (3A,C)`` the
+    prediction differences. Packed outputs: ``P``, ``E`` after the last sample and
+    ``KL (A,C)`` the per-sample divergences (0 where not used). The samples are symbolic calls
+    of :func:`_sample_function`, expanded into one flat function.
+    """
+    n = params.n_wheels
+    sample = _sample_function(params, A)
+    inp = Layout.of([
+        ("P", 9, 1), ("E", 3, A), ("R", 9, 1), ("qw", 1, 1), ("qfloor", 1, 1), ("dt", 1, 1),
+        ("q", 3, C), ("a", n, C), ("used", 1, C), ("D", 3 * A, C),
+    ])
+    v = ca.SX.sym("inp", inp.size)
+    s = inp.symbols(v)
+    P, E = ca.reshape(s["P"], 3, 3), s["E"]
+    R = ca.reshape(s["R"], 3, 3)
+    kl = []
+    for c in range(C):
+        P, E, kl_c = sample(
+            P, E, R, s["qw"], s["qfloor"], s["dt"], s["q"][:, c], s["a"][:, c],
+            s["used"][0, c], ca.reshape(s["D"][:, c], 3, A),
+        )
+        kl.append(kl_c)
+    out = Layout.of([("P", 9, 1), ("E", 3, A), ("KL", A, C)])
+    res = ca.vertcat(ca.vec(P), ca.vec(E), ca.vec(ca.horzcat(*kl)))
+    fun = ca.Function(f"bound_chunk_{A}_{C}", [v], [ca.densify(res)], ["inp"], ["out"])
+    return Compiled(fun, inp, out)
 
 
 def information_bound(
