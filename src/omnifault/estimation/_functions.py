@@ -118,6 +118,45 @@ def _common_inputs(n: int, H: int) -> list[tuple[str, int, int]]:
     ]
 
 
+def _separations_sym(
+    kin: ca.Function,
+    n: int,
+    H: int,
+    a: dict[str, ca.SX],
+    act: list[ca.SX],
+    S_all: list[ca.SX],
+) -> tuple[list[ca.SX], list[ca.SX]]:
+    """``(SEP, LSEP)`` of every hypothesis from the decided one (see :func:`bank_function`).
+
+    ``a`` are the bank's input blocks, ``act`` every filter's actual wheel speeds and ``S_all``
+    its innovation covariance (vectorised) of this step.
+    """
+    # from the decided hypothesis' state, with the current command
+    ref = a["ref"]
+    Xref = ca.mtimes(a["X"], ref)
+    a_ref = ca.mtimes(ca.horzcat(*act), ref)
+    S_ref = ca.reshape(ca.mtimes(ca.horzcat(*S_all), ref), 3, 3)
+    Sinv, logdet_ref = chol3_inv(S_ref)
+    ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
+    q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
+    sep, lsep = [], []
+    for h in range(H):
+        a_nom = a["Gnom"][:, h] * a["omega"] + a["Onom"][:, h]
+        qh, _Jq, Ja = kin(Xref[0:3], a_nom, ones, zeros, a["dt"])
+        d = qh - q_ref_next
+        d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
+        quad = ca.mtimes([d.T, Sinv, d])
+        # a freshly started hypothesis h also spreads its prediction by its parameter prior
+        s_h = a["Sel"][:, h]
+        B = ca.horzcat(ca.mtimes(Ja, s_h * a["omega"]), ca.mtimes(Ja, s_h))
+        S_h = S_ref + ca.mtimes([B, ca.diag(a["thvar"]), B.T])
+        _Sh_inv, logdet_h = chol3_inv(_sym(S_h))
+        tr = ca.trace(ca.mtimes(Sinv, S_h))
+        sep.append(0.5 * (tr - 3 + quad + logdet_ref - logdet_h))
+        lsep.append(0.5 * quad)
+    return sep, lsep
+
+
 @lru_cache(maxsize=32)
 def bank_function(params: RobotParams, H: int) -> Compiled:
     """One predict + update step of a bank of ``H`` filters, plus the per-hypothesis separation.
@@ -166,29 +205,7 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
         ):
             outs[key].append(val)
         act.append(ah)
-    # separation from the decided hypothesis' state, with the current command
-    ref = a["ref"]
-    Xref = ca.mtimes(a["X"], ref)
-    a_ref = ca.mtimes(ca.horzcat(*act), ref)
-    S_ref = ca.reshape(ca.mtimes(ca.horzcat(*outs["S"]), ref), 3, 3)
-    Sinv, logdet_ref = chol3_inv(S_ref)
-    ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
-    q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
-    sep, lsep = [], []
-    for h in range(H):
-        a_nom = a["Gnom"][:, h] * a["omega"] + a["Onom"][:, h]
-        qh, _Jq, Ja = kin(Xref[0:3], a_nom, ones, zeros, a["dt"])
-        d = qh - q_ref_next
-        d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
-        quad = ca.mtimes([d.T, Sinv, d])
-        # a freshly started hypothesis h also spreads its prediction by its parameter prior
-        s_h = a["Sel"][:, h]
-        B = ca.horzcat(ca.mtimes(Ja, s_h * a["omega"]), ca.mtimes(Ja, s_h))
-        S_h = S_ref + ca.mtimes([B, ca.diag(a["thvar"]), B.T])
-        _Sh_inv, logdet_h = chol3_inv(_sym(S_h))
-        tr = ca.trace(ca.mtimes(Sinv, S_h))
-        sep.append(0.5 * (tr - 3 + quad + logdet_ref - logdet_h))
-        lsep.append(0.5 * quad)
+    sep, lsep = _separations_sym(kin, n, H, a, act, outs["S"])
     blocks = [
         ("Xp", NX, H),
         ("Pp", NX * NX, H),

@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from omnifault.estimation.bank import FilterBank
+from omnifault.estimation.bank import BankStep, FilterBank
 from omnifault.estimation.bound import information_bound
 from omnifault.estimation.decision import (
     ConfirmCounter,
@@ -284,22 +284,12 @@ class FaultDetector:
             self._history.append(self._t, w, bank.pose(ref), used)
         r = bank.step(w, zv, ref)
         H = self.H
-        kl_min = self.settings.freeze_kl
-        blind, frozen = freeze(r.sep[:H].tolist(), r.lsep.tolist(), ref, kl_min)
-        new = False
+        blind, frozen = freeze(r.sep[:H].tolist(), r.lsep.tolist(), ref, self.settings.freeze_kl)
         if used:
-            ll = r.ll.tolist()
-            if not self._probs.update(ll[:H], frozen, ref):
-                self._frozen_steps += 1
-            F = bank.free_slot
-            at_rest = blind.count(True) == H - 1
-            if F is not None and self._free.active and not at_rest and r.sep[F] >= kl_min:
-                self._free.accumulate(ll[F], ll[ref])
-            new = self._decide()
-            if self._free.active:
-                self._test_free()
+            new = self._learn(r, blind, frozen)
         else:
             self._skipped += 1
+            new = False
         self._estimate = self._refresh_estimate()
         self._status = self._status_now(True in blind)
         if used:
@@ -324,6 +314,23 @@ class FaultDetector:
             bank.restart_free(ref, first.slot - 1, w[first.slot - 1])
         if self._phase is Phase.ONE_FAULT and first is not None:
             bank.follow_first(first.slot)
+
+    def _learn(self, r: BankStep, blind: list[bool], frozen: list[bool]) -> bool:
+        """Use a measurement: Bayes' rule, the free-spinning CUSUM, the decision and the
+        free-spinning test. Returns True when a decision was taken."""
+        H, ref, F = self.H, self._ref, self._bank.free_slot
+        ll = r.ll.tolist()
+        if not self._probs.update(ll[:H], frozen, ref):
+            self._frozen_steps += 1
+        at_rest = blind.count(True) == H - 1
+        kl_min = self.settings.freeze_kl
+        if F is not None and self._free.active and not at_rest and r.sep[F] >= kl_min:
+            self._free.accumulate(ll[F], ll[ref])
+        new = self._decide()
+        if self._free.active:
+            # after the decision: a second fault ends the test
+            self._test_free()
+        return new
 
     def _decide(self) -> bool:
         """Count the most probable fault against the threshold; latch it once confirmed."""
