@@ -148,3 +148,32 @@ def test_phases_follow_the_decisions():
     assert [d.wheel for d in det.decisions] == [1, 3]
     det.reset(np.zeros(3))
     assert det.phase is Phase.WATCHING and det.status == "healthy" and det.decisions == []
+
+
+def test_outputs_do_not_alias_the_detector_state():
+    """Writing into every array of every output changes nothing the detector does."""
+    rng = np.random.default_rng(4)
+    w = np.array([4.0, -3.0, 2.5])
+    q, zs = np.zeros(3), []
+    for k in range(90):
+        g = np.array([1.0, 0.0 if k * 0.1 >= 2.0 else 1.0, 0.0 if k * 0.1 >= 6.0 else 1.0])
+        q = np.asarray(step_exact(P3, q, g * w + rng.normal(0, 0.05, 3) * (g > 0), 0.1))
+        zs.append(q + rng.normal(0, 0.01, 3))
+    runs = []
+    for scribble in (False, True):
+        det = FaultDetector(P3, 0.1)
+        det.reset(np.zeros(3))
+        probs = []
+        for z in zs:
+            out = det.step(w, z)
+            probs.append(out.probabilities.copy())
+            if scribble:
+                for name in ("x_hat", "probabilities", "gamma_hat", "offset_hat",
+                             "log_likelihoods", "nis", "separation", "locked_separation",
+                             "innovations", "innovation_cov"):
+                    getattr(out, name)[...] = np.nan
+                out.frozen[...] = True
+        runs.append((probs, [d.to_dict() for d in det.decisions]))
+    assert [d["wheel"] for d in runs[0][1]] == [2, 3]
+    assert runs[1][1] == runs[0][1]
+    np.testing.assert_array_equal(np.array(runs[1][0]), np.array(runs[0][0]))

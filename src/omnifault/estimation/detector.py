@@ -109,7 +109,7 @@ class FirstFault:
 
 class FaultEstimate(NamedTuple):
     """What the controller should use now: fault vectors ``gamma, offset`` (n,) and the kind of
-    the decided fault (None while healthy). Fresh arrays at every step."""
+    the decided fault (None while healthy). The detector's own: outputs get copies."""
 
     gamma: FloatArray
     offset: FloatArray
@@ -173,6 +173,7 @@ class FaultDetector:
         self._h_iso = isolation_log_odds(settings.threshold)
         self._word = "failed" if settings.estimate_gamma or settings.estimate_offset else "locked"
         self._ones, self._zeros = np.ones(self.n), np.zeros(self.n)
+        self._healthy = FaultEstimate(self._ones, self._zeros, None)
         self._history = BoundHistory(self.n) if settings.keep_history else None
         self.reset(np.zeros(3))
 
@@ -249,7 +250,7 @@ class FaultDetector:
         self._bank.reset(q, Pq)
         self._probs.reset(0)
         self._labels = ("healthy",) + tuple(f"wheel {j} {self._word}" for j in range(1, H))
-        self._estimate = FaultEstimate(self._ones.copy(), self._zeros.copy(), None)
+        self._estimate = self._healthy
         self._status = DetectorStatus.HEALTHY
         self._last = self._make_output(
             False, False, np.zeros(H), np.zeros(H), np.zeros(H), np.zeros(H), np.zeros((H, 3)),
@@ -399,7 +400,7 @@ class FaultDetector:
         """The fault vectors and kind of the decided fault(s) now."""
         first = self._first
         if first is None:
-            return FaultEstimate(self._ones.copy(), self._zeros.copy(), None)
+            return self._healthy
         gamma = self._ones.copy()
         offset = self._zeros.copy()
         j = first.slot
@@ -436,8 +437,8 @@ class FaultDetector:
         return DetectorOutput(
             self._t, self._bank.X[self._ref, :3].copy(), self._probs.probabilities(),
             self._labels, self._status, self._decisions[-1] if self._decisions else None,
-            est.gamma, est.offset, self._ref, new, updated, ll, nis, sep, lsep, E, S, frozen,
-            est.kind,
+            est.gamma.copy(), est.offset.copy(), self._ref, new, updated, ll, nis, sep, lsep, E,
+            S, frozen, est.kind,
         )
 
     def filter_state(self, slot: int) -> tuple[FloatArray, FloatArray]:
