@@ -13,88 +13,25 @@ and the pose is propagated with the project's exact discretisation
 ``Q = G diag(wheel_var) G^T``.
 
 The functions take one packed input vector and return one packed output vector, and are called
-through CasADi's buffer interface (no argument conversion): one bank step of four hypotheses costs
-a few microseconds of evaluation.
+through CasADi's buffer interface (:mod:`omnifault.estimation._packed`, no argument conversion):
+one bank step of four hypotheses costs a few tens of microseconds of evaluation.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
 
 import casadi as ca
-import numpy as np
-from numpy.typing import NDArray
 
+from omnifault.estimation._packed import Compiled, Layout
 from omnifault.model import RobotParams, casadi_kinematics
-
-FloatArray = NDArray[np.float64]
 
 NX = 5  #: filter state size: pose (3) + gamma + offset of one wheel
 LOG_2PI = math.log(2.0 * math.pi)
 
 
-@dataclass(frozen=True)
-class Layout:
-    """Positions of named blocks (column-major ``rows x cols``) in a packed vector."""
-
-    slots: dict[str, tuple[int, int, int]]
-    size: int
-
-    @staticmethod
-    def of(blocks: list[tuple[str, int, int]]) -> Layout:
-        slots: dict[str, tuple[int, int, int]] = {}
-        off = 0
-        for name, rows, cols in blocks:
-            slots[name] = (off, rows, cols)
-            off += rows * cols
-        return Layout(slots, off)
-
-    def symbols(self, v: ca.SX) -> dict[str, ca.SX]:
-        return {
-            name: ca.reshape(v[off : off + r * c], r, c) for name, (off, r, c) in self.slots.items()
-        }
-
-    def views(self, buf: FloatArray) -> dict[str, FloatArray]:
-        """NumPy views ``(cols, rows)``: row ``h`` of a view is column ``h`` of the block."""
-        out = {}
-        for name, (off, r, c) in self.slots.items():
-            out[name] = buf[off : off + r * c].reshape(c, r)
-        return out
-
-
-class Compiled:
-    """A packed CasADi function evaluated in place on preallocated NumPy buffers."""
-
-    def __init__(self, fun: ca.Function, inp: Layout, out: Layout) -> None:
-        # the buffer interface moves nonzeros only: every entry must be structurally present
-        if fun.nnz_in(0) != inp.size or fun.nnz_out(0) != out.size:
-            raise RuntimeError(f"{fun.name()}: packed input/output must be dense")
-        self.fun = fun
-        self.inp_layout = inp
-        self.out_layout = out
-
-    def bind(self) -> tuple[dict[str, FloatArray], dict[str, FloatArray], Callable[[], None]]:
-        """Fresh buffers: ``(input views, output views, evaluate)``."""
-        ibuf = np.zeros(self.inp_layout.size)
-        obuf = np.zeros(self.out_layout.size)
-        buf, trigger = self.fun.buffer()
-        # the SWIG typemap takes the buffer and its size from one memoryview
-        buf.set_arg(0, memoryview(ibuf))  # type: ignore[call-arg, arg-type]
-        buf.set_res(0, memoryview(obuf))  # type: ignore[call-arg, arg-type]
-
-        def evaluate() -> None:
-            trigger()
-
-        # keep the buffers alive as long as the closure lives
-        evaluate.buffers = (buf, ibuf, obuf)  # type: ignore[attr-defined]
-        return self.inp_layout.views(ibuf), self.out_layout.views(obuf), evaluate
-
-
-def _chol3_inv(S: ca.SX) -> tuple[ca.SX, ca.SX]:
+def chol3_inv(S: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Inverse and log-determinant of a 3x3 SPD matrix through its Cholesky factor."""
     l11 = ca.sqrt(S[0, 0])
     l21 = S[1, 0] / l11
@@ -155,7 +92,7 @@ def _update_sym(
     e = ca.vertcat(e[0], e[1], ca.atan2(ca.sin(e[2]), ca.cos(e[2])))
     R = ca.diag(r2)
     S = _sym(Pn[0:3, 0:3] + R)
-    Sinv, logdet = _chol3_inv(S)
+    Sinv, logdet = chol3_inv(S)
     K = ca.mtimes(Pn[:, 0:3], Sinv)
     Hm = ca.horzcat(ca.DM.eye(3), ca.DM.zeros(3, NX - 3))
     IKH = ca.DM.eye(NX) - ca.mtimes(K, Hm)
@@ -181,6 +118,45 @@ def _common_inputs(n: int, H: int) -> list[tuple[str, int, int]]:
     ]
 
 
+def _separations_sym(
+    kin: ca.Function,
+    n: int,
+    H: int,
+    a: dict[str, ca.SX],
+    act: list[ca.SX],
+    S_all: list[ca.SX],
+) -> tuple[list[ca.SX], list[ca.SX]]:
+    """``(SEP, LSEP)`` of every hypothesis from the decided one (see :func:`bank_function`).
+
+    ``a`` are the bank's input blocks, ``act`` every filter's actual wheel speeds and ``S_all``
+    its innovation covariance (vectorised) of this step.
+    """
+    # from the decided hypothesis' state, with the current command
+    ref = a["ref"]
+    Xref = ca.mtimes(a["X"], ref)
+    a_ref = ca.mtimes(ca.horzcat(*act), ref)
+    S_ref = ca.reshape(ca.mtimes(ca.horzcat(*S_all), ref), 3, 3)
+    Sinv, logdet_ref = chol3_inv(S_ref)
+    ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
+    q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
+    sep, lsep = [], []
+    for h in range(H):
+        a_nom = a["Gnom"][:, h] * a["omega"] + a["Onom"][:, h]
+        qh, _Jq, Ja = kin(Xref[0:3], a_nom, ones, zeros, a["dt"])
+        d = qh - q_ref_next
+        d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
+        quad = ca.mtimes([d.T, Sinv, d])
+        # a freshly started hypothesis h also spreads its prediction by its parameter prior
+        s_h = a["Sel"][:, h]
+        B = ca.horzcat(ca.mtimes(Ja, s_h * a["omega"]), ca.mtimes(Ja, s_h))
+        S_h = S_ref + ca.mtimes([B, ca.diag(a["thvar"]), B.T])
+        _Sh_inv, logdet_h = chol3_inv(_sym(S_h))
+        tr = ca.trace(ca.mtimes(Sinv, S_h))
+        sep.append(0.5 * (tr - 3 + quad + logdet_ref - logdet_h))
+        lsep.append(0.5 * quad)
+    return sep, lsep
+
+
 @lru_cache(maxsize=32)
 def bank_function(params: RobotParams, H: int) -> Compiled:
     """One predict + update step of a bank of ``H`` filters, plus the per-hypothesis separation.
@@ -188,9 +164,10 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     Packed inputs: ``X (5,H), P (25,H), omega (n), G, O, Sel (n,H)`` (base fault vectors and the
     one-hot estimated wheel of each hypothesis), ``qw (n)`` wheel-speed variances, ``qfloor (3)``,
     ``qth (2,H)`` random-walk variances of ``g, o`` per sample, ``dt``, ``z (3)``, ``r2 (3)``
-    measurement variances, ``ref (H)`` one-hot decided hypothesis, ``Anom (n,H)`` nominal wheel
-    speeds of each hypothesis (its parameters at their prior mean) for the separation,
-    ``thvar (2)`` prior variances of ``g, o``.
+    measurement variances, ``ref (H)`` one-hot decided hypothesis, ``Gnom, Onom (n,H)`` nominal
+    fault vectors of each hypothesis (its parameters at their prior mean) for the separation,
+    ``thvar (2)`` prior variances of ``g, o``, ``rel`` the relative wheel-speed error: the
+    wheel-speed variances in force are ``qw + (rel * omega)^2``.
 
     Packed outputs: predicted ``Xp, Pp``, updated ``Xu, Pu``, innovations ``E (3,H)``,
     ``S (9,H)``, ``NIS, LL (1,H)``, ``SEP (1,H)``: the KL divergence [nats]
@@ -203,17 +180,21 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     kin = casadi_kinematics(params).step_jacobians
     inp = Layout.of(
         _common_inputs(n, H)
-        + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Anom", n, H), ("thvar", 2, 1)]
+        + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Gnom", n, H), ("Onom", n, H),
+           ("thvar", 2, 1), ("rel", 1, 1)]
     )
     v = ca.SX.sym("inp", inp.size)
     a = inp.symbols(v)
+    # model error: process noise proportional to the commanded speeds
+    rel_w = a["rel"] * a["omega"]
+    qw = a["qw"] + rel_w * rel_w
     outs: dict[str, list[ca.SX]] = {k: [] for k in ["Xp", "Pp", "Xu", "Pu", "E", "S", "NIS", "LL"]}
     act = []
     for h in range(H):
         x = a["X"][:, h]
         P = ca.reshape(a["P"][:, h], NX, NX)
         xn, Pn, _F, _Q, ah = _predict_sym(
-            kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], a["qw"],
+            kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], qw,
             a["qfloor"], a["qth"][:, h], a["dt"],
         )
         xu, Pu, e, S, nis, ll = _update_sym(xn, Pn, a["z"], a["r2"])
@@ -224,28 +205,7 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
         ):
             outs[key].append(val)
         act.append(ah)
-    # separation from the decided hypothesis' state, with the current command
-    ref = a["ref"]
-    Xref = ca.mtimes(a["X"], ref)
-    a_ref = ca.mtimes(ca.horzcat(*act), ref)
-    S_ref = ca.reshape(ca.mtimes(ca.horzcat(*outs["S"]), ref), 3, 3)
-    Sinv, logdet_ref = _chol3_inv(S_ref)
-    ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
-    q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
-    sep, lsep = [], []
-    for h in range(H):
-        qh, _Jq, Ja = kin(Xref[0:3], a["Anom"][:, h], ones, zeros, a["dt"])
-        d = qh - q_ref_next
-        d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
-        quad = ca.mtimes([d.T, Sinv, d])
-        # a freshly started hypothesis h also spreads its prediction by its parameter prior
-        s_h = a["Sel"][:, h]
-        B = ca.horzcat(ca.mtimes(Ja, s_h * a["omega"]), ca.mtimes(Ja, s_h))
-        S_h = S_ref + ca.mtimes([B, ca.diag(a["thvar"]), B.T])
-        _Sh_inv, logdet_h = _chol3_inv(_sym(S_h))
-        tr = ca.trace(ca.mtimes(Sinv, S_h))
-        sep.append(0.5 * (tr - 3 + quad + logdet_ref - logdet_h))
-        lsep.append(0.5 * quad)
+    sep, lsep = _separations_sym(kin, n, H, a, act, outs["S"])
     blocks = [
         ("Xp", NX, H),
         ("Pp", NX * NX, H),
@@ -298,7 +258,3 @@ def update_function() -> Compiled:
     fun = ca.Function("ekf_update", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
     return Compiled(fun, inp, out)
 
-
-def as_matrix(view: Any, rows: int, cols: int) -> FloatArray:
-    """A column-major packed block as a proper ``rows x cols`` array (copy)."""
-    return np.asarray(view, dtype=float).reshape(cols, rows).T.copy()
