@@ -158,7 +158,7 @@ class RobotParams:
         return cls(wheel_angles=angles, **kwargs)  # type: ignore[arg-type]
 
     @classmethod
-    def from_degrees(cls, wheel_angles_deg: ArrayLike, **kwargs: float) -> RobotParams:
+    def from_degrees(cls, wheel_angles_deg: ArrayLike, **kwargs: float | None) -> RobotParams:
         angles = tuple(math.radians(float(a)) for a in np.atleast_1d(wheel_angles_deg))
         return cls(wheel_angles=angles, **kwargs)  # type: ignore[arg-type]
 

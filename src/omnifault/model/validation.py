@@ -68,7 +68,7 @@ def check_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
         raise ValueError(f"{name} must be {n} numbers, got {value!r}") from None
     if v.shape != (n,):
         raise ValueError(f"{name} must have {n} entries, got {v.shape[0]}")
-    if not np.all(np.isfinite(v)):
+    if not np.isfinite(v).all():
         raise ValueError(f"{name} must be finite, got {v.tolist()}")
     return v
 
@@ -112,6 +112,6 @@ def measurement_or_none(z: ArrayLike | None) -> FloatArray | None:
         raise ValueError(f"a pose measurement must be 3 numbers or None, got {z!r}") from None
     if v.shape != (3,):
         raise ValueError(f"a pose measurement must have 3 entries [x, y, phi], got {v.shape[0]}")
-    if not np.all(np.isfinite(v)):
+    if not np.isfinite(v).all():
         return None
     return v

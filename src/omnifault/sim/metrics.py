@@ -185,10 +185,9 @@ def detection_metrics(
     score = score_detection(decisions, faults)
     if not applicable and faults:
         return DetectionMetrics(detected=None, false_alarms=score.false_alarms)
-    first = decisions[0] if decisions else None
     return DetectionMetrics(
         detected=score.detected,
-        wheel=score.wheel if score.detected else (first.wheel if first else None),
+        wheel=score.wheel,
         time_s=score.time_s,
         delay_s=score.delay_s,
         bound_s=bound_s,
