@@ -9,8 +9,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from omnifault.control import NMPC, STATUSES, NMPCSettings
-from omnifault.control import native as nat
+from omnifault.control import (
+    NMPC,
+    STATUSES,
+    Backend,
+    NMPCSettings,
+    SolverBuffers,
+    SolverStatus,
+    is_degraded,
+    tracking_weights,
+)
+from omnifault.control.codes import Info, IntOption
+from omnifault.control.ipopt_backend import IpoptBackend
 from omnifault.model import Obstacle, RobotParams, clearance, mode_gamma, step_exact
 
 P = RobotParams()
@@ -144,14 +154,14 @@ def test_two_failed_wheels_uncontrollable(mpc: NMPC) -> None:
 
 
 def test_switching_mode_needs_no_rebuild(mpc: NMPC) -> None:
-    lib = mpc.backend.core.lib
+    lib = mpc.backend.core.lib  # type: ignore[attr-defined]
     for mode in (0, 1, 2, 3, 0):
         _, info = mpc.make_step(np.zeros(3), np.array([0.5, 0.2, 0.0]), mode_gamma(mode))
         assert info.ok
-    assert mpc.backend.core.lib is lib
+    assert mpc.backend.core.lib is lib  # type: ignore[attr-defined]
     # a second controller of the same geometry loads the cached library
     again = NMPC(P, NMPCSettings(horizon=12))
-    assert again.backend.build.compiled is False
+    assert again.backend.build.compiled is False  # type: ignore[attr-defined]
 
 
 def test_four_wheel_robot() -> None:
@@ -263,7 +273,7 @@ def test_fallback_then_safe_stop() -> None:
         q = step_exact(P, q, u, m.dt)
     plan = info.planned.copy()
     # cripple the solver: one iteration, and no unconverged iterate is acceptable
-    m.backend.core.iopt[nat.IO_MAXSQP] = 1
+    m.backend.core.iopt[IntOption.MAXSQP] = 1  # type: ignore[attr-defined]
     m.settings.solver.accept_gap = 1e-300
     far = np.array([-3.0, 2.0, 1.0])
     statuses = []
@@ -365,3 +375,111 @@ def test_without_a_compiler_falls_back_to_ipopt(monkeypatch, tmp_path) -> None: 
     assert m.solver_name == "ipopt"
     u, info = m.make_step(np.zeros(3), np.array([0.5, 0.0, 0.0]), mode_gamma(1))
     assert info.status == "converged" and u[0] == 0.0
+
+
+# --- back-ends ------------------------------------------------------------------------------
+
+
+class Recording:
+    """A back-end that delegates to the Ipopt one and records what the controller asks."""
+
+    compiled = False
+
+    def __init__(self, fns, settings) -> None:  # type: ignore[no-untyped-def]
+        self.inner = IpoptBackend(fns, settings)
+        self.name = "recording"
+        self.buffers = self.inner.buffers
+        self.calls: list[str] = []
+
+    @property
+    def message(self) -> str:
+        return self.inner.message
+
+    def solve(self) -> SolverStatus:
+        self.calls.append("solve")
+        return self.inner.solve()
+
+    def solve_after_model_change(self, accept_gap: float) -> tuple[SolverStatus, str]:
+        self.calls.append("after_model_change")
+        return self.inner.solve(), "recorded restart"
+
+    def shift(self) -> None:
+        self.calls.append("shift")
+        self.inner.shift()
+
+    def reset(self) -> None:
+        self.calls.append("reset")
+        self.inner.reset()
+
+    def evaluate(self, buffers):  # type: ignore[no-untyped-def]
+        return self.inner.evaluate(buffers)
+
+
+def test_a_backend_plugs_in_through_the_factory() -> None:
+    made: list[Recording] = []
+
+    def factory(fns, settings):  # type: ignore[no-untyped-def]
+        made.append(Recording(fns, settings))
+        return made[-1]
+
+    m = NMPC(P, NMPCSettings(horizon=8), backend_factory=factory)
+    (rec,) = made
+    assert isinstance(rec, Backend) and m.backend is rec and m.solver_name == "recording"
+    q = np.zeros(3)
+    for k in range(3):
+        u, info = m.make_step(q, np.array([0.5, 0.0, 0.0]), mode_gamma(0 if k < 2 else 1))
+        assert info.ok
+        q = step_exact(P, q, u, m.dt, mode_gamma(0 if k < 2 else 1))
+    # cold solve, then shift + solve, then the fault: shift + the model-change solve
+    assert rec.calls == ["reset", "solve", "shift", "solve", "shift", "after_model_change"]
+    assert info.message == "recorded restart"
+    with pytest.raises(ValueError, match="compiled=True needs a back-end with a compiled model"):
+        m.evaluate(np.zeros(3), np.zeros((8, 3)), np.zeros(3), mode_gamma(0), compiled=True)
+
+
+def test_a_backend_of_other_dimensions_is_refused() -> None:
+    def factory(fns, settings):  # type: ignore[no-untyped-def]
+        return IpoptBackend(fns, settings.model_copy(update={"horizon": 5}))
+
+    with pytest.raises(ValueError, match=r"buffers of \(N, nx, nu, M\) = \(5, 6, 3, 8\)"):
+        NMPC(P, NMPCSettings(horizon=8), backend_factory=factory)
+
+
+def test_both_backends_speak_the_same_protocol(mpc: NMPC) -> None:
+    ipopt = NMPC(P, NMPCSettings(solver={"method": "ipopt"}))
+    for b in (mpc.backend, ipopt.backend):
+        assert isinstance(b, Backend)
+        assert isinstance(b.buffers, SolverBuffers)
+        # no ctypes state in the shared buffers or the Ipopt back-end
+        assert not any("ctypes" in c.__module__ for c in type(b).__mro__)
+    ipopt.backend.buffers.x0[:3] = [0.0, 0.0, 0.0]
+    ipopt.backend.buffers.qw[:] = 1.0
+    ipopt.backend.buffers.ref[:, 0] = 0.5
+    code = ipopt.backend.solve()
+    assert type(code) is SolverStatus and code == SolverStatus.CONVERGED
+    assert ipopt.backend.buffers.info[Info.STATUS] == SolverStatus.CONVERGED
+
+
+# --- the heading-weight policy --------------------------------------------------------------
+
+
+def test_tracking_weights_release_the_heading_while_degraded() -> None:
+    s = NMPCSettings(horizon=3, state_weight=[4.0, 5.0, 2.0], terminal_weight=[7.0, 8.0, 3.0],
+                     fault_heading_scale=0.25)  # fmt: skip
+    healthy = tracking_weights(s, False)
+    degraded = tracking_weights(s, True)
+    np.testing.assert_array_equal(healthy, [[4, 5, 2], [4, 5, 2], [4, 5, 2], [7, 8, 3]])
+    np.testing.assert_array_equal(degraded, [[4, 5, 0.5]] * 3 + [[7, 8, 0.75]])
+    assert not is_degraded(np.ones(3), np.zeros(3))
+    assert is_degraded(np.array([1.0, 0.999, 1.0]))
+    assert is_degraded(np.ones(3), np.array([0.0, 0.0, -0.5]))  # a stuck wheel at full gamma
+
+
+def test_the_controller_tracks_with_the_policy_weights(mpc: NMPC) -> None:
+    mpc.reset()
+    mpc.set_obstacles([])
+    b = mpc.backend.buffers
+    mpc.make_step(np.zeros(3), np.array([0.5, 0.0, 0.0]), mode_gamma(0))
+    np.testing.assert_array_equal(b.qw, tracking_weights(mpc.settings, False))
+    mpc.make_step(np.zeros(3), np.array([0.5, 0.0, 0.0]), np.ones(3), np.array([0, 0, 1.0]))
+    np.testing.assert_array_equal(b.qw, tracking_weights(mpc.settings, True))

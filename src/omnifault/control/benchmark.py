@@ -34,6 +34,7 @@ import numpy as np
 from omnifault.control.nmpc import NMPC
 from omnifault.control.reference import WaypointReference, shape_around_obstacles
 from omnifault.control.settings import NMPCSettings
+from omnifault.control.weights import is_degraded, tracking_weights
 from omnifault.model import Obstacle, RobotParams, clearance, mode_gamma, step_exact
 
 SOLVERS = ("sqp", "ipopt", "do-mpc")
@@ -110,14 +111,14 @@ class _NMPCDriver(_Driver):
         s = settings.model_copy(deep=True)
         self.name = method
         if method in ALTERNATIVES:
-            from omnifault.control.backends import IpoptBackend
+            from omnifault.control.ipopt_backend import IpoptBackend
 
             s.solver.method = "ipopt"
-            self.mpc = NMPC(params, s, FOOTPRINT)
             qpsol = method.split("-", 1)[1]
-            self.mpc.backend = IpoptBackend(
-                self.mpc.functions, self.mpc.settings, plugin="sqpmethod", qpsol=qpsol
-            )
+            self.mpc = NMPC(
+                params, s, FOOTPRINT,
+                backend_factory=lambda fns, st: IpoptBackend(fns, st, "sqpmethod", qpsol),
+            )  # fmt: skip
         else:
             s.solver.method = method  # type: ignore[assignment]
             self.mpc = NMPC(params, s, FOOTPRINT)
@@ -235,13 +236,7 @@ class _DoMPCDriver(_Driver):
             clearance=s.reference_clearance,
         )
         self._ref[:] = r
-        sw = np.array(s.state_weight)
-        tw = np.array(s.terminal_weight)
-        if np.any(gamma < 1.0):
-            sw[2] *= s.fault_heading_scale
-            tw[2] *= s.fault_heading_scale
-        self._qw[:-1] = sw
-        self._qw[-1] = tw
+        self._qw[:] = tracking_weights(s, is_degraded(gamma))
         self._gamma[:] = gamma
         u = np.asarray(self.mpc.make_step(np.asarray(x, dtype=float).reshape(3, 1))).ravel()
         # the predicted positions guide the next choice of detour side, as in NMPC
@@ -301,9 +296,7 @@ def closed_loop(
             u = np.zeros(params.n_wheels)
         res.max_plan_violation_m = max(res.max_plan_violation_m, viol)
         x = step_exact(params, x, u, settings.dt, gamma)
-        qw = np.array(settings.state_weight)
-        if np.any(gamma < 1.0):
-            qw[2] *= settings.fault_heading_scale
+        qw = tracking_weights(settings, is_degraded(gamma))[0]
         res.cost += _stage_cost(x, r_used[1], qw, u, u_prev, settings)
         c = clearance(x, obstacles, FOOTPRINT)
         res.cost += settings.slack_weight * float(np.maximum(0.0, margin - c).sum())
@@ -405,12 +398,12 @@ def run_nmpc_benchmark(
 
     # compile time of the structured SQP (fresh cache directory)
     if "sqp" in solvers and not quick:
-        from omnifault.control import native
+        from omnifault.control.build import build_library
         from omnifault.control.problem import ocp_functions
 
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            info = native.build_library(ocp_functions(params, base.max_obstacles), tmp)
+            info = build_library(ocp_functions(params, base.max_obstacles), tmp)
             result["compile_time_s"] = time.perf_counter() - t0
             result["compile_only_s"] = info.compile_time_s
         say(

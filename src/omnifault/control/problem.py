@@ -1,7 +1,8 @@
 """The NMPC optimal control problem, declared once as CasADi functions.
 
 Both solver back-ends evaluate these functions: the structured SQP through C code generated
-from them, the Ipopt reference through the symbolic NLP assembled from them.
+from them, the Ipopt reference through the symbolic NLP assembled from them;
+:func:`evaluate_trajectory` evaluates them numerically along a given trajectory.
 
 Stage ``k`` (``0 <= k < N``) has the augmented state ``x_k = [q_k, v_k]`` (pose and the
 previous wheel command, for the input-rate penalty) and the input ``u_k`` (wheel speeds):
@@ -25,6 +26,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from omnifault.control.buffers import SolverBuffers
+from omnifault.control.settings import NMPCSettings
 from omnifault.model import RobotParams, step_exact
 
 #: smoothing of the distance function (|p - o| is evaluated as sqrt(d^2 + EPS^2)) [m]
@@ -219,3 +222,59 @@ def build_nlp(
         ["triu_hess_gamma_x_x"],
     )
     return nlp, lay, cost, hess
+
+
+@dataclass(frozen=True)
+class TrajectoryEvaluation:
+    """Cost and constraint values of one trajectory (as reported in ``StepInfo``)."""
+
+    cost: float  #: eq. 18 + rate term + L1 penalty
+    max_violation_m: float  #: worst obstacle violation [m]
+    terminal_violation_m: float  #: terminal-set violation [m]
+    max_gap: float  #: largest dynamics defect
+
+    @classmethod
+    def nan(cls) -> TrajectoryEvaluation:
+        """The model could not be evaluated."""
+        return cls(float("nan"), float("nan"), float("nan"), float("nan"))
+
+
+def evaluate_trajectory(
+    fns: OCPFunctions, settings: NMPCSettings, buf: SolverBuffers
+) -> TrajectoryEvaluation:
+    """Cost, worst obstacle violation, terminal violation and max gap of ``buf.X, buf.U``
+    with ``buf``'s parameters, evaluated with the CasADi stage functions (no compiled code)."""
+    N = settings.horizon
+    m = fns.max_obstacles
+    J = 0.0
+    viol = 0.0
+    gap = 0.0
+    on = buf.obs_on[:m].astype(bool)
+    obs = buf.obs[:m].T
+    for k in range(N):
+        out = fns.stage(
+            buf.X[k], buf.U[k], buf.ref[k], buf.qw[k], buf.gamma, buf.offset, obs,
+            settings.dt, settings.input_weight, settings.input_rate_weight,
+        )  # fmt: skip
+        f = np.asarray(out[0]).ravel()
+        r = np.asarray(out[3]).ravel()
+        c = np.asarray(out[6]).ravel()
+        J += float(r @ r)
+        gap = max(gap, float(np.max(np.abs(f - buf.X[k + 1]))))
+        if k >= 1 and m:
+            v = np.maximum(0.0, -c[on])
+            J += settings.slack_weight * float(v.sum())
+            viol = max(viol, float(v.max(initial=0.0)))
+    out = fns.terminal(buf.X[N], buf.ref[N], buf.qw[N], obs, buf.term)
+    r = np.asarray(out[0]).ravel()
+    c = np.asarray(out[2]).ravel()
+    J += float(r @ r)
+    if m:
+        v = np.maximum(0.0, -c[:m][on])
+        J += settings.slack_weight * float(v.sum())
+        viol = max(viol, float(v.max(initial=0.0)))
+    tv = 0.0
+    if settings.terminal_set_radius is not None:
+        tv = max(0.0, -float(c[m]))
+        J += settings.slack_weight * tv
+    return TrajectoryEvaluation(J, viol, tv, gap)

@@ -233,9 +233,13 @@ def shape_around_obstacles(
         return ref
     pts = ref[:, :2]
     r_out = radii + clearance
-    rel = pts[None, :, :] - centres[:, None, :]
-    d2 = rel[..., 0] ** 2 + rel[..., 1] ** 2
-    inside = d2 < (r_out**2)[:, None]
+    dx = pts[:, 0] - centres[:, 0:1]  # (M, K)
+    dy = pts[:, 1] - centres[:, 1:2]
+    d2 = dx * dx + dy * dy
+    inside = d2 < (r_out * r_out)[:, None]
+    if not inside.any():  # the common case, decided with the fewest operations
+        sides[:m_count] = 0
+        return ref
     # the goal (and its repeats at the end of a path reference) is kept unless infeasible
     goal = np.all(pts == pts[-1], axis=1)
     inside &= ~(goal[None, :] & (d2 >= (radii**2)[:, None]))

@@ -7,6 +7,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from omnifault.control.codes import MAX_HORIZON, MAX_OBSTACLE_SLOTS
+
 
 def _check_weights(name: str, values: list[float], positive: bool) -> list[float]:
     if len(values) != 3:
@@ -33,7 +35,10 @@ class SolverSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
-    method: Literal["sqp", "ipopt"] = "sqp"
+    method: Literal["sqp", "ipopt"] = Field(
+        default="sqp",
+        description="'sqp': the structured SQP compiled to C; 'ipopt': CasADi + Ipopt",
+    )
     max_iter: int = Field(
         default=20, ge=1, le=1000, description="SQP (or Ipopt) iterations per step"
     )
@@ -51,6 +56,39 @@ class SolverSettings(BaseModel):
     )
     dual_floor: float = Field(
         default=1e-3, gt=0, description="floor of warm-started QP slacks/duals"
+    )
+    qp_tol_primal: float = Field(
+        default=1e-8,
+        gt=0,
+        le=1e-2,
+        description="interior-point primal residual tolerance [m, rad, rad/s] (QP solved when "
+        "this, qp_tol_dual and tol_mu hold)",
+    )
+    qp_tol_dual: float = Field(
+        default=1e-6,
+        gt=0,
+        le=1e-1,
+        description="interior-point dual (stationarity) residual tolerance [cost per unit step]",
+    )
+    fraction_to_boundary: float = Field(
+        default=0.995,
+        ge=0.5,
+        lt=1.0,
+        description="interior-point steps go this fraction of the way to the boundary of the "
+        "positive slacks and duals [-]",
+    )
+    line_search_armijo: float = Field(
+        default=1e-4,
+        gt=0,
+        lt=0.5,
+        description="sufficient-decrease constant c1 of the merit line search: a step alpha is "
+        "accepted when the merit drops by c1 * alpha * the predicted decrease [-]",
+    )
+    line_search_backtrack: float = Field(
+        default=0.5,
+        gt=0,
+        lt=1,
+        description="the line search multiplies the step by this after each rejection [-]",
     )
     constraint_curvature: bool = Field(
         default=True, description="add the (convexified) curvature of active obstacle constraints"
@@ -86,7 +124,9 @@ class NMPCSettings(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
 
-    horizon: int = Field(default=30, ge=1, le=2000, description="prediction horizon N [steps]")
+    horizon: int = Field(
+        default=30, ge=1, le=MAX_HORIZON, description="prediction horizon N [steps]"
+    )
     dt: float = Field(default=0.1, gt=0, le=10.0, description="sampling time [s]")
     state_weight: list[float] = Field(
         default_factory=lambda: [10.0, 10.0, 0.5], description="Q diagonal [x, y, phi]"
@@ -110,7 +150,7 @@ class NMPCSettings(BaseModel):
         default=1000.0, gt=0, description="exact L1 penalty on obstacle violation [cost per m]"
     )
     max_obstacles: int = Field(
-        default=8, ge=0, le=64, description="obstacle slots of the compiled problem"
+        default=8, ge=0, le=MAX_OBSTACLE_SLOTS, description="obstacle slots of the compiled problem"
     )
     reference: Literal["path", "setpoint"] = Field(
         default="path", description="'path': along the polyline at path_speed; 'setpoint': waypoint"

@@ -18,6 +18,18 @@
  * slacks do not enlarge the Riccati recursion.  A backtracking line search on
  * an exact L1 merit function globalises the SQP.
  *
+ * References
+ *   S. Mehrotra, "On the implementation of a primal-dual interior point method",
+ *     SIAM J. Optimization 2(4), 575-601, 1992: the predictor-corrector steps and the
+ *     centring heuristic sigma = (mu_aff / mu)^3.
+ *   C. V. Rao, S. J. Wright, J. B. Rawlings, "Application of interior-point methods to
+ *     model predictive control", J. Optimization Theory and Applications 99(3), 723-757,
+ *     1998: the Riccati recursion for the Newton systems of the interior-point method.
+ *   J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., Springer, 2006: the SQP
+ *     with the exact L1 merit function (ch. 18.3, 15.5) and the backtracking line search
+ *     with the sufficient-decrease (Armijo) condition (ch. 3.1).
+ *
+ * Interface (status codes, options, info fields, limits): omf_sqp.h.
  * All matrices are dense column-major: A[i + j * rows].
  */
 #include <math.h>
@@ -25,45 +37,50 @@
 #include <string.h>
 
 #include "omf_model.h"
+#include "omf_sqp.h"
 
 #define OMF_NQ 3
 
-/* status codes (mirrored in Python) */
-#define OMF_CONVERGED 0
-#define OMF_MAXITER 1
-#define OMF_LINESEARCH 2
-#define OMF_QPFAIL 3
-#define OMF_NONFINITE 4
-#define OMF_BADDIMS 5
+/* --- numerical constants -------------------------------------------------------------------
+   The tuning parameters of the method (line-search constants, fraction to the boundary,
+   interior-point tolerances) are options (DO_*, set from NMPCSettings.solver); these are the
+   safeguards that are not meant to be tuned. */
 
-/* integer options */
-enum {
-    IO_N = 0, IO_NU, IO_M, IO_MAXSQP, IO_MAXIPM, IO_WARM, IO_TERM_ON, IO_MAXLS, IO_CURV, IO_LEN
-};
-/* real options */
-enum {
-    DO_TOL_DU = 0, /* step tolerance on wheel speeds [rad/s] */
-    DO_TOL_DX,     /* step tolerance on states */
-    DO_TOL_EQ,     /* dynamics gap tolerance */
-    DO_TOL_MU,     /* interior-point complementarity tolerance */
-    DO_RHO,        /* L1 slack weight (cost units per metre) */
-    DO_DT,
-    DO_RW,         /* input weight */
-    DO_RDW,        /* input-rate weight */
-    DO_UMAX,
-    DO_DUAL_FLOOR, /* floor of warm-started interior-point duals/slacks */
-    DO_LEN
-};
-/* info outputs */
-enum {
-    INF_STATUS = 0, INF_SQP_ITER, INF_IPM_ITER, INF_COST, INF_MAX_VIOL, INF_GAP, INF_STEP,
-    INF_MERIT, INF_IPM_FAIL, INF_LS_STEPS, INF_TERM_VIOL, INF_LEN
-};
+/* smallest accepted Cholesky pivot (before the square root) */
+#define OMF_CHOL_MIN_PIVOT 1e-14
+/* regularisation added to the diagonal of R + B^T P B in the Riccati recursion */
+#define OMF_RICCATI_REG 1e-10
+/* obstacle-row curvature: skipped when the gradient norm is below this (the robot at the
+   centre; the gradient of a distance has norm 1 elsewhere) */
+#define OMF_CURV_MIN_GRAD_NORM 0.5
+/* ... or when the distance to the centre is below this [m] */
+#define OMF_CURV_MIN_DIST 1e-6
+/* ... and it is clipped to this fraction of what would make the position block singular */
+#define OMF_CURV_CLIP_FRACTION 0.5
+/* cold-start dual of an inequality row */
+#define OMF_COLD_DUAL 1.0
+/* warm-started dual of a soft row at most this fraction of its L1 weight (sigma = rho - lam
+   must stay positive) */
+#define OMF_SOFT_DUAL_CAP 0.9
+/* the merit weight on the dynamics gaps is at least OMF_MERIT_MARGIN and at least
+   OMF_MERIT_FACTOR times the largest multiplier (plus the margin), so that the QP step is a
+   descent direction of the exact L1 merit function (Nocedal & Wright, Theorem 18.2) */
+#define OMF_MERIT_MARGIN 1.0
+#define OMF_MERIT_FACTOR 1.2
+/* a predicted merit decrease below this (relative to 1 + cost) accepts the full step: the
+   iterate is stationary to rounding */
+#define OMF_LS_TINY_DECREASE 1e-12
 
 /* The wheel count and the obstacle slots are compile-time constants (the generated model is
    specific to them anyway), so that every small dense loop has a fixed trip count. */
 #ifndef OMF_NU
 #error "compile with -DOMF_NU=<number of wheels> -DOMF_M=<obstacle slots>"
+#endif
+#if OMF_NU < 1
+#error "OMF_NU (the number of wheels) must be at least 1"
+#endif
+#if OMF_M < 0 || OMF_M > OMF_MAX_M
+#error "OMF_M (obstacle slots) must lie in 0 .. OMF_MAX_M"
 #endif
 #define NU OMF_NU
 #define NX (OMF_NQ + NU)
@@ -138,7 +155,7 @@ static inline int chol(int n, double* A) {
     for (int j = 0; j < n; ++j) {
         double d = A[j + j * n];
         for (int l = 0; l < j; ++l) d -= A[j + l * n] * A[j + l * n];
-        if (!(d > 1e-14)) return 1;
+        if (!(d > OMF_CHOL_MIN_PIVOT)) return 1;
         d = sqrt(d);
         A[j + j * n] = d;
         for (int i = j + 1; i < n; ++i) {
@@ -265,10 +282,16 @@ static size_t ws_ints(const dims_t* d) {
     return 3 * R + R * NZ + 2 * (CIW_SIZE + 4);
 }
 
+/* Run-time dimensions against the compiled ones (OMF_NU wheels, OMF_M obstacle slots) and
+   the horizon limit of omf_sqp.h. */
+static int dims_ok(int N, int nu, int M) {
+    return N >= 1 && N <= OMF_MAX_N && nu == NU && M == MM;
+}
+
 /* Python asks for the workspace sizes (doubles, ints) before calling omf_solve. */
 int omf_work_size(int N, int nu, int M, long long* n_double, long long* n_int) {
     dims_t d;
-    if (N < 1 || nu != NU || M != MM) return OMF_BADDIMS;
+    if (!dims_ok(N, nu, M)) return OMF_BADDIMS;
     set_dims(&d, N);
     *n_double = (long long)ws_doubles(&d);
     *n_int = (long long)ws_ints(&d);
@@ -437,7 +460,7 @@ static void add_curvature(ws_t* W, const prob_t* P, int k, int q, int ri, double
     const double* G = W->G + ri * NZ;
     double nx_ = G[0], ny_ = G[1];
     double nn = sqrt(nx_ * nx_ + ny_ * ny_);
-    if (!(nn > 0.5)) return; /* degenerate (at the centre) */
+    if (!(nn > OMF_CURV_MIN_GRAD_NORM)) return; /* degenerate (at the centre) */
     nx_ /= nn;
     ny_ /= nn;
     double tx = -ny_, ty = nx_;
@@ -449,7 +472,7 @@ static void add_curvature(ws_t* W, const prob_t* P, int k, int q, int ri, double
         int m = (k < W->d.N) ? q - 2 * NU : q;
         d = W->cv[ri] + P->obs[3 * m + 2];
     }
-    if (!(d > 1e-6)) return;
+    if (!(d > OMF_CURV_MIN_DIST)) return;
     double kappa = lam / d;
     if (terminal_set) kappa = -kappa;
     else {
@@ -457,13 +480,28 @@ static void add_curvature(ws_t* W, const prob_t* P, int k, int q, int ri, double
         double a = H[0], b = H[1], c = H[1 + NZ];
         double det = a * c - b * b;
         if (!(det > 0.0)) return;
-        double q = (c * tx * tx - 2.0 * b * tx * ty + a * ty * ty) / det;
-        if (q > 0.0 && kappa > 0.5 / q) kappa = 0.5 / q;
+        double tHt = (c * tx * tx - 2.0 * b * tx * ty + a * ty * ty) / det; /* t^T H_pp^-1 t */
+        if (tHt > 0.0 && kappa > OMF_CURV_CLIP_FRACTION / tHt) kappa = OMF_CURV_CLIP_FRACTION / tHt;
     }
     H[0] -= kappa * tx * tx;
     H[1] -= kappa * tx * ty;
     H[NZ] -= kappa * tx * ty;
     H[1 + NZ] -= kappa * ty * ty;
+}
+
+/* Nonzero pattern of every enabled row (rnz, rnn) and the list of enabled rows (act). */
+static void index_rows(ws_t* W) {
+    int nz = NZ, R = rows_total(&W->d);
+    W->nact = 0;
+    for (int ri = 0; ri < R; ++ri) {
+        const double* G = W->G + ri * nz;
+        int nn = 0;
+        if (W->rmask[ri])
+            for (int i = 0; i < nz; ++i)
+                if (G[i] != 0.0) W->rnz[ri * nz + nn++] = i;
+        W->rnn[ri] = nn;
+        if (W->rmask[ri]) W->act[W->nact++] = ri;
+    }
 }
 
 /* Build the Gauss-Newton QP (in the step dz) at the current iterate. */
@@ -554,17 +592,10 @@ static void build_qp(ws_t* W, const prob_t* P, const double* X, const double* U,
             }
             W->rmask[ri] = mask;
             W->cv[ri] = cv;
-            int nn = 0;
-            if (mask)
-                for (int i = 0; i < nz; ++i)
-                    if (G[i] != 0.0) W->rnz[ri * nz + nn++] = i;
-            W->rnn[ri] = nn;
             if (curvature && mask == 2 && lam[ri] > 0.0) add_curvature(W, P, k, q, ri, lam[ri]);
         }
     }
-    W->nact = 0;
-    for (int i = 0; i < rows_total(d); ++i)
-        if (W->rmask[i]) W->act[W->nact++] = i;
+    index_rows(W);
 }
 
 static inline double rowdot(const ws_t* W, int ri, const double* z) {
@@ -602,7 +633,7 @@ static int riccati_factor(ws_t* W) {
         mtm(nx, nu, nu, B, PB, Lk);
         for (int j = 0; j < nu; ++j)
             for (int i = 0; i < nu; ++i) Lk[i + j * nu] += H[(nx + i) + (nx + j) * nz];
-        for (int i = 0; i < nu; ++i) Lk[i + i * nu] += 1e-10;
+        for (int i = 0; i < nu; ++i) Lk[i + i * nu] += OMF_RICCATI_REG;
         /* Se = S + B^T P A, S = H[nx:, :nx] */
         mm(nx, nx, nx, P1, A, PA);
         mtm(nx, nu, nx, B, PA, Se);
@@ -699,204 +730,276 @@ static void riccati_solve(ws_t* W) {
     }
 }
 
-/* Interior-point solve of the QP built by build_qp. Iterates (dz, pi, t, lam, s, sig) are
-   initialised by the caller (warm or cold). Returns the number of iterations, or -1 on
-   failure. */
-static int ipm_solve(ws_t* W, double rho, double tol_mu, int max_iter, double* mu_out) {
+/* --- primal-dual interior-point method (Mehrotra predictor-corrector) ------------------------
+   The QP built by build_qp: min 0.5 dz^T H dz + g^T dz subject to the linearised dynamics and
+   the rows cv + G dz - t + s = 0, t >= 0 (dual lam), s >= 0 (dual sig, soft rows only, cost
+   rho s). Each Newton system is reduced to the stages' KKT system (the rows eliminated into
+   the Hessian) and solved by the Riccati recursion (Rao, Wright & Rawlings 1998). */
+
+typedef struct {
+    double tol_mu, tol_p, tol_d; /* complementarity, primal and dual residual tolerances */
+    double frac;                 /* fraction to the boundary */
+} ipm_opts_t;
+
+/* Number of complementarity pairs: one per enabled row, two per soft row. */
+static int ipm_ncomp(const ws_t* W) {
+    int ncomp = 0;
+    for (int a_ = 0; a_ < W->nact; ++a_) ncomp += (W->rmask[W->act[a_]] == 2) ? 2 : 1;
+    return ncomp;
+}
+
+/* Mean complementarity of the current iterate. */
+static double ipm_mu(const ws_t* W, int ncomp) {
+    double mu = 0.0;
+    for (int a_ = 0; a_ < W->nact; ++a_) {
+        int i = W->act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        mu += W->lam[i] * W->t[i];
+        if (m == 2) mu += W->sig[i] * W->s[i];
+    }
+    return ncomp ? mu / ncomp : 0.0;
+}
+
+/* Residuals of the current iterate: dynamics (dyn), stationarity (rd) and the rows' primal
+   residuals (kept in v); their inf-norms in *res_p, *res_d. */
+static void ipm_residuals(ws_t* W, double* res_p_out, double* res_d_out) {
     const dims_t* d = &W->d;
     int N = d->N, nx = NX, nz = NZ, nu = NU;
     const lin_t* L = &W->cur;
-    int ncomp = 0;
     const int nact = W->nact;
     const int* act = W->act;
-    for (int a_ = 0; a_ < nact; ++a_) ncomp += (W->rmask[act[a_]] == 2) ? 2 : 1;
+    double res_p = 0.0, res_d = 0.0;
+    /* dynamics residual: dyn_k = gap_k + A dx_k + B du_k - dx_{k+1} */
+    for (int k = 0; k < N; ++k) {
+        const double* zk = W->dz + k * nz;
+        double* e = W->dyn + k * nx;
+        mv(nx, nx, L->A + k * nx * nx, zk, e);
+        double* tmp = W->tmp4;
+        mv(nx, nu, L->B + k * nx * nu, zk + nx, tmp);
+        for (int i = 0; i < nx; ++i) {
+            e[i] += tmp[i] + W->gap[k * nx + i] - W->dz[(k + 1) * nz + i];
+            if (fabs(e[i]) > res_p) res_p = fabs(e[i]);
+        }
+    }
+    /* stationarity residual rd = H dz + g - G^T lam + [A^T pi_{k+1} - pi_k; B^T pi_{k+1}] */
+    for (int k = 0; k <= N; ++k) {
+        double* rd = W->rd + k * nz;
+        mv(nz, nz, W->H + k * nz * nz, W->dz + k * nz, rd);
+        for (int i = 0; i < nz; ++i) rd[i] += W->g[k * nz + i];
+        if (k < N) {
+            mtv_add(nx, nx, L->A + k * nx * nx, W->pi + (k + 1) * nx, rd);
+            mtv_add(nx, nu, L->B + k * nx * nu, W->pi + (k + 1) * nx, rd + nx);
+        }
+        for (int i = 0; i < nx; ++i) rd[i] -= W->pi[k * nx + i];
+    }
+    for (int a_ = 0; a_ < nact; ++a_) {
+        int i = act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        int k = i / NS;
+        const double* G = W->G + i * nz;
+        const int* idx = W->rnz + i * nz;
+        double* rd = W->rd + k * nz;
+        for (int l = 0; l < W->rnn[i]; ++l) rd[idx[l]] -= G[idx[l]] * W->lam[i];
+        double rp = W->cv[i] + rowdot(W, i, W->dz + k * nz) - W->t[i];
+        if (m == 2) rp += W->s[i];
+        W->v[i] = rp; /* primal residual kept in v for the directions */
+        if (fabs(rp) > res_p) res_p = fabs(rp);
+    }
+    /* the initial state is fixed: no stationarity condition for dx_0 */
+    for (int k = 1; k <= N; ++k)
+        for (int i = 0; i < (k < N ? nz : nx); ++i)
+            if (fabs(W->rd[k * nz + i]) > res_d) res_d = fabs(W->rd[k * nz + i]);
+    for (int i = nx; i < nz; ++i)
+        if (fabs(W->rd[i]) > res_d) res_d = fabs(W->rd[i]);
+    *res_p_out = res_p;
+    *res_d_out = res_d;
+}
+
+/* Reduced Hessian Ht = H + sum_rows w_i G_i^T G_i (w_i = lam/t, or for a soft row the series
+   combination of lam/t and sig/s) and its Riccati factorisation. Returns 0 on success. */
+static int ipm_factor(ws_t* W) {
+    int N = W->d.N, nz = NZ;
+    memcpy(W->Ht, W->H, sizeof(double) * (N + 1) * nz * nz);
+    for (int a_ = 0; a_ < W->nact; ++a_) {
+        int i = W->act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        double a = W->lam[i] / W->t[i], wgt = a;
+        if (m == 2) {
+            double b = W->sig[i] / W->s[i];
+            wgt = a * b / (a + b);
+        }
+        W->Wr[i] = wgt;
+        int k = i / NS;
+        double* H = W->Ht + k * nz * nz;
+        const double* G = W->G + i * nz;
+        const int* idx = W->rnz + i * nz;
+        int nn = W->rnn[i];
+        for (int p = 0; p < nn; ++p)
+            for (int q = 0; q < nn; ++q)
+                H[idx[p] + idx[q] * nz] += wgt * G[idx[p]] * G[idx[q]];
+    }
+    return riccati_factor(W);
+}
+
+/* Right-hand sides of row i's complementarity conditions (lam t = rc1, for a soft row also
+   sig s = rc2; pass 1 adds the centring and second-order terms) and, for a soft row, the
+   term q of the eliminated slack: ds = (q - (lam / t) G dz) / (lam / t + sig / s). */
+static inline void row_rhs(const ws_t* W, int i, int soft, int pass, double sigma_c, double mu,
+                           double rho, double* rc1, double* rc2, double* q) {
+    double t = W->t[i], lam = W->lam[i];
+    *rc1 = -lam * t;
+    if (pass == 1) *rc1 += sigma_c * mu - W->dlam[i] * W->dt_[i];
+    *rc2 = *q = 0.0;
+    if (!soft) return;
+    double s = W->s[i], sg = W->sig[i];
+    *rc2 = -sg * s;
+    if (pass == 1) *rc2 += sigma_c * mu - W->dsig[i] * W->ds[i];
+    double rs = rho - lam - sg;
+    *q = *rc1 / t + *rc2 / s - rs - (lam / t) * W->v[i];
+}
+
+/* One Newton direction on the factorised system: pass 0 the affine (predictor) direction,
+   pass 1 the corrector with the centring term sigma_c * mu and the second-order term of the
+   affine direction (Mehrotra 1992). Writes ddz, dpi and the row steps dt_, dlam, ds, dsig;
+   *ap, *ad are the largest primal and dual steps that keep the iterate positive. */
+static void ipm_direction(ws_t* W, int pass, double sigma_c, double mu, double rho, double* ap_out,
+                          double* ad_out) {
+    int N = W->d.N, nz = NZ;
+    const int nact = W->nact;
+    const int* act = W->act;
+    /* linear terms qt = rd - sum_rows G^T v_i */
+    memcpy(W->qt, W->rd, sizeof(double) * (N + 1) * nz);
+    for (int a_ = 0; a_ < nact; ++a_) {
+        int i = act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        double rc1, rc2, q;
+        row_rhs(W, i, m == 2, pass, sigma_c, mu, rho, &rc1, &rc2, &q);
+        double t = W->t[i], a = W->lam[i] / t;
+        double vv = rc1 / t - a * W->v[i];
+        if (m == 2) {
+            double D = a + W->sig[i] / W->s[i];
+            vv -= a * q / D;
+        }
+        int k = i / NS;
+        const double* G = W->G + i * nz;
+        const int* idx = W->rnz + i * nz;
+        double* qt = W->qt + k * nz;
+        for (int l = 0; l < W->rnn[i]; ++l) qt[idx[l]] -= G[idx[l]] * vv;
+    }
+    riccati_solve(W);
+    /* recover row steps */
+    double ap = 1.0, ad = 1.0;
+    for (int a_ = 0; a_ < nact; ++a_) {
+        int i = act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        int k = i / NS;
+        double rc1, rc2, q;
+        row_rhs(W, i, m == 2, pass, sigma_c, mu, rho, &rc1, &rc2, &q);
+        double rp = W->v[i];
+        double t = W->t[i], lam = W->lam[i];
+        double a = lam / t;
+        double gdz = rowdot(W, i, W->ddz + k * nz);
+        double dts, dl;
+        if (m == 1) {
+            dts = rp + gdz;
+            dl = (rc1 - lam * dts) / t;
+        } else {
+            double s = W->s[i], sg = W->sig[i];
+            double D = a + sg / s;
+            double dss = (q - a * gdz) / D;
+            dts = rp + gdz + dss;
+            dl = (rc1 - lam * dts) / t;
+            double dsg = (rc2 - sg * dss) / s;
+            W->ds[i] = dss;
+            W->dsig[i] = dsg;
+            if (dss < 0.0 && -s / dss < ap) ap = -s / dss;
+            if (dsg < 0.0 && -sg / dsg < ad) ad = -sg / dsg;
+        }
+        W->dt_[i] = dts;
+        W->dlam[i] = dl;
+        if (dts < 0.0 && -t / dts < ap) ap = -t / dts;
+        if (dl < 0.0 && -lam / dl < ad) ad = -lam / dl;
+    }
+    *ap_out = ap;
+    *ad_out = ad;
+}
+
+/* Mean complementarity after the steps ap, ad along the current direction. */
+static double ipm_mu_affine(const ws_t* W, int ncomp, double ap, double ad) {
+    double mu_aff = 0.0;
+    for (int a_ = 0; a_ < W->nact; ++a_) {
+        int i = W->act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        mu_aff += (W->lam[i] + ad * W->dlam[i]) * (W->t[i] + ap * W->dt_[i]);
+        if (m == 2) mu_aff += (W->sig[i] + ad * W->dsig[i]) * (W->s[i] + ap * W->ds[i]);
+    }
+    return ncomp ? mu_aff / ncomp : 0.0;
+}
+
+/* Move the iterate along the current direction. */
+static void ipm_update(ws_t* W, double alpha_p, double alpha_d) {
+    int N = W->d.N, nz = NZ, nx = NX;
+    for (int i = 0; i < (N + 1) * nz; ++i) W->dz[i] += alpha_p * W->ddz[i];
+    for (int i = 0; i < (N + 1) * nx; ++i) W->pi[i] += alpha_d * W->dpi[i];
+    for (int a_ = 0; a_ < W->nact; ++a_) {
+        int i = W->act[a_];
+        int m = W->rmask[i];
+        if (!m) continue;
+        W->t[i] += alpha_p * W->dt_[i];
+        W->lam[i] += alpha_d * W->dlam[i];
+        if (m == 2) {
+            W->s[i] += alpha_p * W->ds[i];
+            W->sig[i] += alpha_d * W->dsig[i];
+        }
+    }
+}
+
+/* One predictor-corrector iteration from the residuals of ipm_residuals (complementarity
+   mu): factorise, affine direction, centring sigma = (mu_aff / mu)^3, corrector, step with
+   the fraction to the boundary. Without inequality rows the affine step is exact and taken
+   in full. Returns -1 if the factorisation fails. */
+static int ipm_iteration(ws_t* W, double rho, double frac, int ncomp, double mu) {
+    if (ipm_factor(W)) return -1;
+    double sigma_c = 0.0;
+    double alpha_p = 1.0, alpha_d = 1.0;
+    for (int pass = 0; pass < 2; ++pass) {
+        double ap, ad;
+        ipm_direction(W, pass, sigma_c, mu, rho, &ap, &ad);
+        if (pass == 0) {
+            double mu_aff = ipm_mu_affine(W, ncomp, ap, ad);
+            double ratio = (mu > 0.0) ? mu_aff / mu : 0.0;
+            sigma_c = ratio * ratio * ratio;
+            if (ncomp == 0) break; /* unconstrained: the affine step is exact */
+        } else {
+            alpha_p = fmin(1.0, frac * ap);
+            alpha_d = fmin(1.0, frac * ad);
+        }
+    }
+    if (ncomp == 0) alpha_p = alpha_d = 1.0;
+    ipm_update(W, alpha_p, alpha_d);
+    return 0;
+}
+
+/* Interior-point solve of the QP built by build_qp. Iterates (dz, pi, t, lam, s, sig) are
+   initialised by the caller (warm or cold). Returns the number of iterations, or -1 on
+   failure. */
+static int ipm_solve(ws_t* W, double rho, const ipm_opts_t* opt, int max_iter, double* mu_out) {
+    int ncomp = ipm_ncomp(W);
     double mu = 0.0;
     int it;
     for (it = 0; it < max_iter; ++it) {
-        /* --- residuals ---------------------------------------------------------------- */
-        double res_p = 0.0, res_d = 0.0;
-        mu = 0.0;
-        for (int a_ = 0; a_ < nact; ++a_) {
-            int i = act[a_];
-            int m = W->rmask[i];
-            if (!m) continue;
-            mu += W->lam[i] * W->t[i];
-            if (m == 2) mu += W->sig[i] * W->s[i];
-        }
-        mu = ncomp ? mu / ncomp : 0.0;
-        /* dynamics residual: dyn_k = gap_k + A dx_k + B du_k - dx_{k+1} */
-        for (int k = 0; k < N; ++k) {
-            const double* zk = W->dz + k * nz;
-            double* e = W->dyn + k * nx;
-            mv(nx, nx, L->A + k * nx * nx, zk, e);
-            double* tmp = W->tmp4;
-            mv(nx, nu, L->B + k * nx * nu, zk + nx, tmp);
-            for (int i = 0; i < nx; ++i) {
-                e[i] += tmp[i] + W->gap[k * nx + i] - W->dz[(k + 1) * nz + i];
-                if (fabs(e[i]) > res_p) res_p = fabs(e[i]);
-            }
-        }
-        /* stationarity residual rd = H dz + g - G^T lam + [A^T pi_{k+1} - pi_k; B^T pi_{k+1}] */
-        for (int k = 0; k <= N; ++k) {
-            double* rd = W->rd + k * nz;
-            mv(nz, nz, W->H + k * nz * nz, W->dz + k * nz, rd);
-            for (int i = 0; i < nz; ++i) rd[i] += W->g[k * nz + i];
-            if (k < N) {
-                mtv_add(nx, nx, L->A + k * nx * nx, W->pi + (k + 1) * nx, rd);
-                mtv_add(nx, nu, L->B + k * nx * nu, W->pi + (k + 1) * nx, rd + nx);
-            }
-            for (int i = 0; i < nx; ++i) rd[i] -= W->pi[k * nx + i];
-        }
-        for (int a_ = 0; a_ < nact; ++a_) {
-            int i = act[a_];
-            int m = W->rmask[i];
-            if (!m) continue;
-            int k = i / NS;
-            const double* G = W->G + i * nz;
-            const int* idx = W->rnz + i * nz;
-            double* rd = W->rd + k * nz;
-            for (int l = 0; l < W->rnn[i]; ++l) rd[idx[l]] -= G[idx[l]] * W->lam[i];
-            double rp = W->cv[i] + rowdot(W, i, W->dz + k * nz) - W->t[i];
-            if (m == 2) rp += W->s[i];
-            W->v[i] = rp; /* primal residual kept in v for now */
-            if (fabs(rp) > res_p) res_p = fabs(rp);
-        }
-        for (int k = 1; k <= N; ++k)
-            for (int i = 0; i < (k < N ? nz : nx); ++i)
-                if (fabs(W->rd[k * nz + i]) > res_d) res_d = fabs(W->rd[k * nz + i]);
-        for (int i = nx; i < nz; ++i)
-            if (fabs(W->rd[i]) > res_d) res_d = fabs(W->rd[i]);
+        double res_p, res_d;
+        mu = ipm_mu(W, ncomp);
+        ipm_residuals(W, &res_p, &res_d);
         if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d)) return -1;
-        if (mu <= tol_mu && res_p <= 1e-8 && res_d <= 1e-6) break;
-
-        /* --- reduced Hessian ---------------------------------------------------------- */
-        memcpy(W->Ht, W->H, sizeof(double) * (N + 1) * nz * nz);
-        for (int a_ = 0; a_ < nact; ++a_) {
-            int i = act[a_];
-            int m = W->rmask[i];
-            if (!m) continue;
-            double a = W->lam[i] / W->t[i], wgt = a;
-            if (m == 2) {
-                double b = W->sig[i] / W->s[i];
-                wgt = a * b / (a + b);
-            }
-            W->Wr[i] = wgt;
-            int k = i / NS;
-            double* H = W->Ht + k * nz * nz;
-            const double* G = W->G + i * nz;
-            const int* idx = W->rnz + i * nz;
-            int nn = W->rnn[i];
-            for (int p = 0; p < nn; ++p)
-                for (int q = 0; q < nn; ++q)
-                    H[idx[p] + idx[q] * nz] += wgt * G[idx[p]] * G[idx[q]];
-        }
-        if (riccati_factor(W)) return -1;
-
-        /* --- predictor (affine) and corrector ---------------------------------------- */
-        double sigma_c = 0.0;
-        double alpha_p = 1.0, alpha_d = 1.0;
-        for (int pass = 0; pass < 2; ++pass) {
-            /* linear terms qt = rd - sum_rows G^T v_i */
-            memcpy(W->qt, W->rd, sizeof(double) * (N + 1) * nz);
-            for (int a_ = 0; a_ < nact; ++a_) {
-                int i = act[a_];
-                int m = W->rmask[i];
-                if (!m) continue;
-                double rp = W->v[i];
-                double t = W->t[i], lam = W->lam[i];
-                double a = lam / t;
-                double rc1 = -lam * t, vv;
-                if (pass == 1) rc1 += sigma_c * mu - W->dlam[i] * W->dt_[i];
-                if (m == 1) {
-                    vv = rc1 / t - a * rp;
-                } else {
-                    double s = W->s[i], sg = W->sig[i];
-                    double b = sg / s, D = a + b;
-                    double rc2 = -sg * s;
-                    if (pass == 1) rc2 += sigma_c * mu - W->dsig[i] * W->ds[i];
-                    double rs = rho - lam - sg;
-                    double q = rc1 / t + rc2 / s - rs - a * rp;
-                    vv = rc1 / t - a * rp - a * q / D;
-                }
-                int k = i / NS;
-                const double* G = W->G + i * nz;
-                const int* idx = W->rnz + i * nz;
-                double* qt = W->qt + k * nz;
-                for (int l = 0; l < W->rnn[i]; ++l) qt[idx[l]] -= G[idx[l]] * vv;
-            }
-            riccati_solve(W);
-            /* recover row steps */
-            double ap = 1.0, ad = 1.0;
-            for (int a_ = 0; a_ < nact; ++a_) {
-                int i = act[a_];
-                int m = W->rmask[i];
-                if (!m) continue;
-                int k = i / NS;
-                double rp = W->v[i];
-                double t = W->t[i], lam = W->lam[i];
-                double a = lam / t;
-                double gdz = rowdot(W, i, W->ddz + k * nz);
-                double rc1 = -lam * t;
-                if (pass == 1) rc1 += sigma_c * mu - W->dlam[i] * W->dt_[i];
-                double dts, dl;
-                if (m == 1) {
-                    dts = rp + gdz;
-                    dl = (rc1 - lam * dts) / t;
-                } else {
-                    double s = W->s[i], sg = W->sig[i];
-                    double b = sg / s, D = a + b;
-                    double rc2 = -sg * s;
-                    if (pass == 1) rc2 += sigma_c * mu - W->dsig[i] * W->ds[i];
-                    double rs = rho - lam - sg;
-                    double q = rc1 / t + rc2 / s - rs - a * rp;
-                    double dss = (q - a * gdz) / D;
-                    dts = rp + gdz + dss;
-                    dl = (rc1 - lam * dts) / t;
-                    double dsg = (rc2 - sg * dss) / s;
-                    W->ds[i] = dss;
-                    W->dsig[i] = dsg;
-                    if (dss < 0.0 && -s / dss < ap) ap = -s / dss;
-                    if (dsg < 0.0 && -sg / dsg < ad) ad = -sg / dsg;
-                }
-                W->dt_[i] = dts;
-                W->dlam[i] = dl;
-                if (dts < 0.0 && -t / dts < ap) ap = -t / dts;
-                if (dl < 0.0 && -lam / dl < ad) ad = -lam / dl;
-            }
-            if (pass == 0) {
-                /* affine complementarity */
-                double mu_aff = 0.0;
-                for (int a_ = 0; a_ < nact; ++a_) {
-                    int i = act[a_];
-                    int m = W->rmask[i];
-                    if (!m) continue;
-                    mu_aff += (W->lam[i] + ad * W->dlam[i]) * (W->t[i] + ap * W->dt_[i]);
-                    if (m == 2) mu_aff += (W->sig[i] + ad * W->dsig[i]) * (W->s[i] + ap * W->ds[i]);
-                }
-                mu_aff = ncomp ? mu_aff / ncomp : 0.0;
-                double ratio = (mu > 0.0) ? mu_aff / mu : 0.0;
-                sigma_c = ratio * ratio * ratio;
-                if (ncomp == 0) break; /* unconstrained: the affine step is exact */
-            } else {
-                alpha_p = fmin(1.0, 0.995 * ap);
-                alpha_d = fmin(1.0, 0.995 * ad);
-            }
-        }
-        if (ncomp == 0) alpha_p = alpha_d = 1.0;
-        /* --- update ------------------------------------------------------------------ */
-        for (int i = 0; i < (N + 1) * nz; ++i) W->dz[i] += alpha_p * W->ddz[i];
-        for (int i = 0; i < (N + 1) * nx; ++i) W->pi[i] += alpha_d * W->dpi[i];
-        for (int a_ = 0; a_ < nact; ++a_) {
-            int i = act[a_];
-            int m = W->rmask[i];
-            if (!m) continue;
-            W->t[i] += alpha_p * W->dt_[i];
-            W->lam[i] += alpha_d * W->dlam[i];
-            if (m == 2) {
-                W->s[i] += alpha_p * W->ds[i];
-                W->sig[i] += alpha_d * W->dsig[i];
-            }
-        }
+        if (mu <= opt->tol_mu && res_p <= opt->tol_p && res_d <= opt->tol_d) break;
+        if (ipm_iteration(W, rho, opt->frac, ncomp, mu)) return -1;
         if (ncomp == 0) {
             ++it;
             break;
@@ -919,13 +1022,13 @@ static void ipm_init(ws_t* W, const double* lam_in, const double* pi_in, double 
         W->t[i] = W->lam[i] = W->s[i] = W->sig[i] = 0.0;
         if (!m) continue;
         double c = W->cv[i];
-        double l = lam_in ? lam_in[i] : 1.0;
+        double l = lam_in ? lam_in[i] : OMF_COLD_DUAL;
         if (!(l > floor_)) l = floor_;
         if (m == 1) {
             W->t[i] = fmax(c, floor_);
             W->lam[i] = l;
         } else {
-            if (l > 0.9 * rho) l = 0.9 * rho;
+            if (l > OMF_SOFT_DUAL_CAP * rho) l = OMF_SOFT_DUAL_CAP * rho;
             if (c >= 0.0) {
                 W->t[i] = fmax(c, floor_);
                 W->s[i] = floor_;
@@ -984,20 +1087,165 @@ static int shift_guess(ws_t* W, const prob_t* P, double* X, double* U, double* l
     return omf_stage(arg, res, W->ciw, W->cw, 0) != 0 || !all_finite(X + N * NX, NX);
 }
 
+/* --- the SQP --------------------------------------------------------------------------------- */
+
+/* Problem parameters from the caller's arrays and options. */
+static void prob_set(prob_t* P, const int* iopt, const double* dopt, const double* x0,
+                     const double* ref, const double* qw, const double* gamma,
+                     const double* offset, const double* obs, const int* obs_on,
+                     const int* fixed, const double* term) {
+    P->x0 = x0; P->ref = ref; P->qw = qw; P->gamma = gamma; P->offset = offset; P->obs = obs;
+    P->term = term; P->obs_on = obs_on; P->fixed = fixed;
+    P->dt = dopt[DO_DT]; P->rw = dopt[DO_RW]; P->rdw = dopt[DO_RDW]; P->umax = dopt[DO_UMAX];
+    P->rho = dopt[DO_RHO]; P->term_on = iopt[IO_TERM_ON];
+}
+
+/* Initial inputs: fixed (failed) wheels exactly zero, non-finite values zero, the rest
+   clipped to the wheel bounds. */
+static void clean_inputs(double* U, int N, const int* fixed, double umax) {
+    for (int k = 0; k < N; ++k)
+        for (int j = 0; j < NU; ++j) {
+            if (fixed[j]) U[k * NU + j] = 0.0;
+            double u = U[k * NU + j];
+            if (!isfinite(u)) U[k * NU + j] = 0.0;
+            else if (u > umax) U[k * NU + j] = umax;
+            else if (u < -umax) U[k * NU + j] = -umax;
+        }
+}
+
+/* Predicted decrease of the merit function by the QP step dz (full-cost units): the
+   quadratic model -(2 g^T dz + dz^T H dz), the change of the soft penalty and the removal
+   of the gaps g1 weighted by nu_pen. */
+static double predicted_decrease(ws_t* W, const prob_t* P, double nu_pen, double g1) {
+    int N = W->d.N, nz = NZ, R = rows_total(&W->d);
+    double qdec = 0.0;
+    for (int k = 0; k <= N; ++k) {
+        const double* dzk = W->dz + k * nz;
+        double* Hd = W->tmp1;
+        mv(nz, nz, W->H + k * nz * nz, dzk, Hd);
+        for (int i = 0; i < nz; ++i) qdec -= 2.0 * W->g[k * nz + i] * dzk[i] + Hd[i] * dzk[i];
+    }
+    for (int i = 0; i < R; ++i) {
+        if (W->rmask[i] != 2) continue;
+        int k = i / NS;
+        double c0 = W->cv[i], c1 = c0 + rowdot(W, i, W->dz + k * nz);
+        qdec += P->rho * (fmax(0.0, -c0) - fmax(0.0, -c1));
+    }
+    return qdec + nu_pen * g1;
+}
+
+/* Inf-norms of the pose part (*sx) and the wheel-speed part (*su) of the step dz. */
+static void step_norms(const ws_t* W, double* su_out, double* sx_out) {
+    int N = W->d.N, nz = NZ, nx = NX;
+    double su = 0.0, sx = 0.0;
+    for (int k = 0; k <= N; ++k) {
+        for (int i = 0; i < OMF_NQ; ++i) sx = fmax(sx, fabs(W->dz[k * nz + i]));
+        if (k < N)
+            for (int i = 0; i < NU; ++i) su = fmax(su, fabs(W->dz[k * nz + nx + i]));
+    }
+    *su_out = su;
+    *sx_out = sx;
+}
+
+/* Trial point X + alpha dz, U + alpha du into W->Xt, W->Ut (initial state kept, fixed
+   wheels zero, wheel speeds clipped to the bounds). */
+static void trial_point(ws_t* W, const prob_t* P, const double* X, const double* U,
+                        double alpha) {
+    int N = W->d.N, nx = NX, nu = NU, nz = NZ;
+    for (int k = 0; k <= N; ++k) {
+        for (int i = 0; i < nx; ++i) W->Xt[k * nx + i] = X[k * nx + i] + alpha * W->dz[k * nz + i];
+        if (k < N)
+            for (int i = 0; i < nu; ++i)
+                W->Ut[k * nu + i] = U[k * nu + i] + alpha * W->dz[k * nz + nx + i];
+    }
+    memcpy(W->Xt, P->x0, sizeof(double) * nx);
+    for (int k = 0; k < N; ++k)
+        for (int j = 0; j < nu; ++j) {
+            if (P->fixed[j]) W->Ut[k * nu + j] = 0.0;
+            double u = W->Ut[k * nu + j];
+            if (u > P->umax) W->Ut[k * nu + j] = P->umax;
+            if (u < -P->umax) W->Ut[k * nu + j] = -P->umax;
+        }
+}
+
+typedef struct {
+    double armijo;    /* sufficient-decrease constant c1 */
+    double backtrack; /* step reduction factor */
+    int max_ls;       /* backtracking steps */
+} ls_opts_t;
+
+typedef struct {
+    double alpha, J, viol, term_viol; /* accepted step, its cost and violations */
+    int steps;                        /* backtracking steps taken */
+} ls_result_t;
+
+/* Backtracking line search on the exact L1 merit function phi = J + nu_pen |gaps|_1
+   (Nocedal & Wright 2006, ch. 3.1 and 18.3): the first alpha = backtrack^j with
+   phi(alpha) <= phi0 - armijo alpha max(qdec, 0) is accepted, any alpha when the predicted
+   decrease qdec is negligible. The accepted point is in W->Xt, W->Ut with its model in
+   W->trial. Returns 1 if a step was accepted. */
+static int line_search(ws_t* W, const prob_t* P, const double* X, const double* U, double J,
+                       double phi0, double qdec, double nu_pen, const ls_opts_t* o,
+                       ls_result_t* res) {
+    double alpha = 1.0;
+    res->steps = 0;
+    for (int ls = 0; ls <= o->max_ls; ++ls) {
+        trial_point(W, P, X, U, alpha);
+        if (eval_model(W, P, W->Xt, W->Ut, &W->trial)) {
+            alpha *= o->backtrack;
+            continue;
+        }
+        double vt = 0.0, tvt = 0.0;
+        double Jt = model_cost(W, P, &W->trial, &vt, &tvt);
+        double gt = gap_norm1(W, &W->trial, W->Xt, NULL);
+        double phit = Jt + nu_pen * gt;
+        res->steps += (ls > 0);
+        if (isfinite(phit) && (phit <= phi0 - o->armijo * alpha * fmax(qdec, 0.0) ||
+                               qdec <= OMF_LS_TINY_DECREASE * (1.0 + J))) {
+            res->alpha = alpha;
+            res->J = Jt;
+            res->viol = vt;
+            res->term_viol = tvt;
+            return 1;
+        }
+        alpha *= o->backtrack;
+    }
+    return 0;
+}
+
+/* Prepare the initial guess in place (*warm: enum omf_warm, set to OMF_WARM_COLD when the
+   shift fails): shift, clean the inputs, put the measured state first, roll out for a cold
+   start. Returns 0, or OMF_NONFINITE. */
+static int initial_guess(ws_t* W, const prob_t* P, int* warm, double* X, double* U,
+                         double* lam, double* pi) {
+    int N = W->d.N, nx = NX;
+    if ((*warm == OMF_WARM_SHIFT || *warm == OMF_WARM_ROLLOUT) && all_finite(X, (N + 1) * nx) &&
+        all_finite(U, N * NU)) {
+        if (shift_guess(W, P, X, U, lam, pi)) *warm = OMF_WARM_COLD;
+    }
+    clean_inputs(U, N, P->fixed, P->umax);
+    memcpy(X, P->x0, sizeof(double) * nx);
+    if (*warm == OMF_WARM_COLD || *warm == OMF_WARM_ROLLOUT || !all_finite(X, (N + 1) * nx)) {
+        /* the (shifted) inputs rolled out through the current model */
+        if (rollout(W, P, X, U)) return OMF_NONFINITE;
+        memset(lam, 0, sizeof(double) * rows_total(&W->d));
+        memset(pi, 0, sizeof(double) * (N + 1) * nx);
+    }
+    return 0;
+}
+
 /*
  * Solve the NMPC problem.
- *   iopt, dopt : options (see enums)
+ *   iopt, dopt : options (enum omf_int_option, omf_real_option in omf_sqp.h)
  *   x0    [nx]       initial state (pose, previous command)
  *   ref   [(N+1)*3]  reference poses
  *   qw    [(N+1)*3]  diagonal tracking weights per stage (stage N: terminal)
  *   gamma, offset [nu]; obs [3*M] (x, y, inflated radius); obs_on [M]; fixed [nu]
  *   term  [3]        terminal set centre x, y and radius
- *   X [(N+1)*nx], U [N*nu]     in: initial guess (warm = 1) or previous solution to be
- *                              shifted by one stage (warm = 2; warm = 3: shifted, then the
- *                              states rolled out from the inputs), out: solution;
- *                              warm = 0: cold start from the inputs U rolled out
+ *   X [(N+1)*nx], U [N*nu]     in: initial guess (enum omf_warm), out: solution
  *   lam [N*ns + nt], pi [(N+1)*nx]  in: dual guess (warm), out: multipliers
  *   work, iwork: workspace of omf_work_size; info [INF_LEN] out
+ * Returns an enum omf_status (BADDIMS: nothing else is touched but info).
  */
 int omf_solve(const int* iopt, const double* dopt, const double* x0, const double* ref,
               const double* qw, const double* gamma, const double* offset, const double* obs,
@@ -1007,45 +1255,29 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
     ws_t W;
     prob_t P;
     int N = iopt[IO_N];
-    if (N < 1 || iopt[IO_NU] != NU || iopt[IO_M] != MM) return OMF_BADDIMS;
+    for (int i = 0; i < INF_LEN; ++i) info[i] = 0.0;
+    if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) {
+        info[INF_STATUS] = OMF_BADDIMS;
+        return OMF_BADDIMS;
+    }
     set_dims(&d, N);
     ws_bind(&W, &d, work, iwork);
-    const int nx = NX, nz = NZ, nu = NU;
+    const int nx = NX, nu = NU;
     int R = rows_total(&d);
-    P.x0 = x0; P.ref = ref; P.qw = qw; P.gamma = gamma; P.offset = offset; P.obs = obs;
-    P.term = term; P.obs_on = obs_on; P.fixed = fixed;
-    P.dt = dopt[DO_DT]; P.rw = dopt[DO_RW]; P.rdw = dopt[DO_RDW]; P.umax = dopt[DO_UMAX];
-    P.rho = dopt[DO_RHO]; P.term_on = iopt[IO_TERM_ON];
+    prob_set(&P, iopt, dopt, x0, ref, qw, gamma, offset, obs, obs_on, fixed, term);
     /* the QP works with half the cost (0.5 |r|^2), so the slack weight is halved too */
     double rho_qp = 0.5 * P.rho;
     int max_sqp = iopt[IO_MAXSQP], max_ipm = iopt[IO_MAXIPM], warm = iopt[IO_WARM];
-    int max_ls = iopt[IO_MAXLS];
     double floor_ = dopt[DO_DUAL_FLOOR];
-    for (int i = 0; i < INF_LEN; ++i) info[i] = 0.0;
+    ipm_opts_t ipm_opt = {dopt[DO_TOL_MU], dopt[DO_TOL_QP_PRIMAL], dopt[DO_TOL_QP_DUAL],
+                          dopt[DO_FRAC_BOUNDARY]};
+    ls_opts_t ls_opt = {dopt[DO_ARMIJO], dopt[DO_LS_BACKTRACK], iopt[IO_MAXLS]};
 
-    if ((warm == 2 || warm == 3) && all_finite(X, (N + 1) * nx) && all_finite(U, N * nu)) {
-        if (shift_guess(&W, &P, X, U, lam, pi)) warm = 0;
-    }
-    /* fixed inputs are exactly zero; the initial state is the measurement */
-    for (int k = 0; k < N; ++k)
-        for (int j = 0; j < nu; ++j) {
-            if (fixed[j]) U[k * nu + j] = 0.0;
-            double u = U[k * nu + j];
-            if (!isfinite(u)) U[k * nu + j] = 0.0;
-            else if (u > P.umax) U[k * nu + j] = P.umax;
-            else if (u < -P.umax) U[k * nu + j] = -P.umax;
-        }
-    memcpy(X, x0, sizeof(double) * nx);
-    if (!warm || warm == 3 || !all_finite(X, (N + 1) * nx)) {
-        /* cold start, or warm == 3: the (shifted) inputs rolled out through the current model */
-        if (rollout(&W, &P, X, U)) return OMF_NONFINITE;
-        memset(lam, 0, sizeof(double) * R);
-        memset(pi, 0, sizeof(double) * (N + 1) * nx);
-    }
+    if (initial_guess(&W, &P, &warm, X, U, lam, pi)) return OMF_NONFINITE;
     if (eval_model(&W, &P, X, U, &W.cur)) return OMF_NONFINITE;
     double maxv = 0.0, tv = 0.0, maxgap = 0.0;
     double J = model_cost(&W, &P, &W.cur, &maxv, &tv);
-    double nu_pen = 1.0; /* merit weight on the dynamics gaps */
+    double nu_pen = OMF_MERIT_MARGIN; /* merit weight on the dynamics gaps */
     for (int i = 0; i < (N + 1) * nx; ++i) nu_pen = fmax(nu_pen, 2.0 * fabs(pi[i]));
     int status = OMF_MAXITER, ipm_total = 0, ls_total = 0, ipm_fail = 0;
     double step_inf = 0.0;
@@ -1058,7 +1290,7 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
         build_qp(&W, &P, X, U, lam, iopt[IO_CURV]);
         ipm_init(&W, warm || it > 0 ? lam : NULL, pi, rho_qp, floor_);
         double mu = 0.0;
-        int nit = ipm_solve(&W, rho_qp, dopt[DO_TOL_MU], max_ipm, &mu);
+        int nit = ipm_solve(&W, rho_qp, &ipm_opt, max_ipm, &mu);
         if (nit < 0) {
             status = OMF_QPFAIL;
             break;
@@ -1069,71 +1301,20 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
            full cost: the QP is scaled by one half) */
         double pimax = 0.0;
         for (int i = 0; i < (N + 1) * nx; ++i) pimax = fmax(pimax, fabs(W.pi[i]));
-        nu_pen = fmax(nu_pen, 1.2 * 2.0 * pimax + 1.0);
-        /* merit and its predicted decrease */
+        nu_pen = fmax(nu_pen, OMF_MERIT_FACTOR * 2.0 * pimax + OMF_MERIT_MARGIN);
         double g1 = gap_norm1(&W, &W.cur, X, &maxgap);
         double phi0 = J + nu_pen * g1;
-        /* model decrease: -(2 g^T dz + dz^T H dz) for the quadratic part (full-cost units),
-           the soft penalty difference and the gap reduction */
-        double qdec = 0.0;
-        for (int k = 0; k <= N; ++k) {
-            const double* dzk = W.dz + k * nz;
-            double* Hd = W.tmp1;
-            mv(nz, nz, W.H + k * nz * nz, dzk, Hd);
-            for (int i = 0; i < nz; ++i) qdec -= 2.0 * W.g[k * nz + i] * dzk[i] + Hd[i] * dzk[i];
-        }
-        for (int i = 0; i < R; ++i) {
-            if (W.rmask[i] != 2) continue;
-            int k = i / NS;
-            double c0 = W.cv[i], c1 = c0 + rowdot(&W, i, W.dz + k * nz);
-            qdec += P.rho * (fmax(0.0, -c0) - fmax(0.0, -c1));
-        }
-        qdec += nu_pen * g1;
-        /* step size (inf-norm) for the convergence test */
-        double su = 0.0, sx = 0.0;
-        for (int k = 0; k <= N; ++k) {
-            for (int i = 0; i < OMF_NQ; ++i) sx = fmax(sx, fabs(W.dz[k * nz + i]));
-            if (k < N)
-                for (int i = 0; i < nu; ++i) su = fmax(su, fabs(W.dz[k * nz + nx + i]));
-        }
-        /* backtracking line search */
-        double alpha = 1.0, Jt = J, vt = 0.0, tvt = 0.0;
-        int accepted = 0;
-        for (int ls = 0; ls <= max_ls; ++ls) {
-            for (int k = 0; k <= N; ++k) {
-                for (int i = 0; i < nx; ++i)
-                    W.Xt[k * nx + i] = X[k * nx + i] + alpha * W.dz[k * nz + i];
-                if (k < N)
-                    for (int i = 0; i < nu; ++i)
-                        W.Ut[k * nu + i] = U[k * nu + i] + alpha * W.dz[k * nz + nx + i];
-            }
-            memcpy(W.Xt, x0, sizeof(double) * nx);
-            for (int k = 0; k < N; ++k)
-                for (int j = 0; j < nu; ++j) {
-                    if (fixed[j]) W.Ut[k * nu + j] = 0.0;
-                    double u = W.Ut[k * nu + j];
-                    if (u > P.umax) W.Ut[k * nu + j] = P.umax;
-                    if (u < -P.umax) W.Ut[k * nu + j] = -P.umax;
-                }
-            if (eval_model(&W, &P, W.Xt, W.Ut, &W.trial)) {
-                alpha *= 0.5;
-                continue;
-            }
-            Jt = model_cost(&W, &P, &W.trial, &vt, &tvt);
-            double gt = gap_norm1(&W, &W.trial, W.Xt, NULL);
-            double phit = Jt + nu_pen * gt;
-            ls_total += (ls > 0);
-            if (isfinite(phit) &&
-                (phit <= phi0 - 1e-4 * alpha * fmax(qdec, 0.0) || qdec <= 1e-12 * (1.0 + J))) {
-                accepted = 1;
-                break;
-            }
-            alpha *= 0.5;
-        }
+        double qdec = predicted_decrease(&W, &P, nu_pen, g1);
+        double su, sx;
+        step_norms(&W, &su, &sx);
+        ls_result_t ls;
+        int accepted = line_search(&W, &P, X, U, J, phi0, qdec, nu_pen, &ls_opt, &ls);
+        ls_total += ls.steps;
         if (!accepted) {
             status = OMF_LINESEARCH;
             break;
         }
+        double alpha = ls.alpha;
         memcpy(X, W.Xt, sizeof(double) * (N + 1) * nx);
         memcpy(U, W.Ut, sizeof(double) * N * nu);
         {
@@ -1141,9 +1322,9 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
             W.cur = W.trial;
             W.trial = tmp;
         }
-        J = Jt;
-        maxv = vt;
-        tv = tvt;
+        J = ls.J;
+        maxv = ls.viol;
+        tv = ls.term_viol;
         /* multipliers: convex combination towards the QP's */
         for (int i = 0; i < R; ++i) lam[i] = (1.0 - alpha) * lam[i] + alpha * W.lam[i];
         for (int i = 0; i < (N + 1) * nx; ++i) pi[i] = (1.0 - alpha) * pi[i] + alpha * W.pi[i];
@@ -1180,14 +1361,11 @@ int omf_evaluate(const int* iopt, const double* dopt, const double* ref, const d
     ws_t W;
     prob_t P;
     int N = iopt[IO_N];
-    if (N < 1 || iopt[IO_NU] != NU || iopt[IO_M] != MM) return OMF_BADDIMS;
+    if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) return OMF_BADDIMS;
     set_dims(&d, N);
     ws_bind(&W, &d, work, iwork);
-    int zero_fixed[64] = {0};
-    P.x0 = X; P.ref = ref; P.qw = qw; P.gamma = gamma; P.offset = offset; P.obs = obs;
-    P.term = term; P.obs_on = obs_on; P.fixed = zero_fixed;
-    P.dt = dopt[DO_DT]; P.rw = dopt[DO_RW]; P.rdw = dopt[DO_RDW]; P.umax = dopt[DO_UMAX];
-    P.rho = dopt[DO_RHO]; P.term_on = iopt[IO_TERM_ON];
+    int zero_fixed[NU] = {0};
+    prob_set(&P, iopt, dopt, X, ref, qw, gamma, offset, obs, obs_on, zero_fixed, term);
     if (eval_model(&W, &P, X, U, &W.cur)) return OMF_NONFINITE;
     double mv_ = 0.0, tv = 0.0, mg = 0.0;
     info[INF_COST] = model_cost(&W, &P, &W.cur, &mv_, &tv);
