@@ -16,6 +16,7 @@ from omnifault.control.build import CSRC
 from omnifault.control.codes import (
     Info,
     IntOption,
+    IpmStat,
     RealOption,
     SolverStatus,
     WarmStart,
@@ -33,9 +34,10 @@ MIRRORS: dict[str, tuple[type[IntEnum], str]] = {
     "omf_int_option": (IntOption, "IO_"),
     "omf_real_option": (RealOption, "DO_"),
     "omf_info": (Info, "INF_"),
+    "omf_ipm_stat": (IpmStat, "IPS_"),
 }
 #: enumerations of array indices (they end with a *_LEN entry)
-ARRAYS = {"omf_int_option", "omf_real_option", "omf_info"}
+ARRAYS = {"omf_int_option", "omf_real_option", "omf_info", "omf_ipm_stat"}
 
 
 def _strip_comments(text: str) -> str:

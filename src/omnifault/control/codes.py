@@ -84,6 +84,17 @@ class Info(IntEnum):
     TERM_VIOL = 10  #: terminal-set violation [m]
 
 
+class IpmStat(IntEnum):
+    """Indices of the statistics of the test entry ``omf_test_ipm_iteration``."""
+
+    MU = 0  #: complementarity at the given iterate
+    RES_P = 1  #: primal residual
+    RES_D = 2  #: dual residual
+    SIGMA = 3  #: centring parameter
+    ALPHA_P = 4  #: primal step length
+    ALPHA_D = 5  #: dual step length
+
+
 #: Longest horizon the C solver accepts (``OMF_MAX_N``).
 MAX_HORIZON = 2000
 #: Most obstacle slots the C solver can be compiled with (``OMF_MAX_M``).

@@ -21,12 +21,15 @@ _LIBS: dict[str, ctypes.CDLL] = {}
 
 _VP = ctypes.c_void_p
 _I = ctypes.c_int
+_D = ctypes.c_double
 #: (argument types) of every entry point, all returning int
 _SIGNATURES: dict[str, list[Any]] = {
     "omf_solve": [_VP] * 18,
     "omf_evaluate": [_VP] * 14,
     "omf_work_size": [_I, _I, _I, ctypes.POINTER(ctypes.c_longlong),
                       ctypes.POINTER(ctypes.c_longlong)],
+    "omf_test_riccati": [_I] + [_VP] * 9,
+    "omf_test_ipm_iteration": [_I, _VP, _D] + [_VP] * 18,
 }  # fmt: skip
 
 

@@ -963,8 +963,10 @@ static void ipm_update(ws_t* W, double alpha_p, double alpha_d) {
 /* One predictor-corrector iteration from the residuals of ipm_residuals (complementarity
    mu): factorise, affine direction, centring sigma = (mu_aff / mu)^3, corrector, step with
    the fraction to the boundary. Without inequality rows the affine step is exact and taken
-   in full. Returns -1 if the factorisation fails. */
-static int ipm_iteration(ws_t* W, double rho, double frac, int ncomp, double mu) {
+   in full. Writes sigma and the step lengths to stats (IPS_*) if given; -1 if the
+   factorisation fails. */
+static int ipm_iteration(ws_t* W, double rho, double frac, int ncomp, double mu,
+                         double* stats) {
     if (ipm_factor(W)) return -1;
     double sigma_c = 0.0;
     double alpha_p = 1.0, alpha_d = 1.0;
@@ -983,6 +985,11 @@ static int ipm_iteration(ws_t* W, double rho, double frac, int ncomp, double mu)
     }
     if (ncomp == 0) alpha_p = alpha_d = 1.0;
     ipm_update(W, alpha_p, alpha_d);
+    if (stats) {
+        stats[IPS_SIGMA] = sigma_c;
+        stats[IPS_ALPHA_P] = alpha_p;
+        stats[IPS_ALPHA_D] = alpha_d;
+    }
     return 0;
 }
 
@@ -999,7 +1006,7 @@ static int ipm_solve(ws_t* W, double rho, const ipm_opts_t* opt, int max_iter, d
         ipm_residuals(W, &res_p, &res_d);
         if (!isfinite(mu) || !isfinite(res_p) || !isfinite(res_d)) return -1;
         if (mu <= opt->tol_mu && res_p <= opt->tol_p && res_d <= opt->tol_d) break;
-        if (ipm_iteration(W, rho, opt->frac, ncomp, mu)) return -1;
+        if (ipm_iteration(W, rho, opt->frac, ncomp, mu, NULL)) return -1;
         if (ncomp == 0) {
             ++it;
             break;
@@ -1373,5 +1380,89 @@ int omf_evaluate(const int* iopt, const double* dopt, const double* ref, const d
     info[INF_TERM_VIOL] = tv;
     gap_norm1(&W, &W.cur, X, &mg);
     info[INF_GAP] = mg;
+    return 0;
+}
+
+/* --- test entry points: the kernels on given data (tests/test_native_kernels.py) ------------ */
+
+/* Solve the stages' KKT system min sum_k 0.5 dz_k^T Ht_k dz_k + qt_k^T dz_k subject to
+   dx_{k+1} = A_k dx_k + B_k du_k + e_k, dx_0 = 0 by the Riccati recursion. Ht [(N+1) nz nz]
+   (stage N: the nx x nx block, leading dimension nz), qt [(N+1) nz], A [N nx nx],
+   B [N nx nu], e [N nx]; out: dz [(N+1) nz] and the dynamics multipliers dpi [(N+1) nx]
+   (dpi_0 = 0). Returns 0, OMF_QPFAIL (not positive definite) or OMF_BADDIMS. */
+int omf_test_riccati(int N, const double* A, const double* B, const double* Ht,
+                     const double* qt, const double* e, double* dz, double* dpi, double* work,
+                     int* iwork) {
+    dims_t d;
+    ws_t W;
+    if (!dims_ok(N, NU, MM)) return OMF_BADDIMS;
+    set_dims(&d, N);
+    ws_bind(&W, &d, work, iwork);
+    int nx = NX, nu = NU, nz = NZ;
+    memcpy(W.cur.A, A, sizeof(double) * N * nx * nx);
+    memcpy(W.cur.B, B, sizeof(double) * N * nx * nu);
+    memcpy(W.Ht, Ht, sizeof(double) * (N + 1) * nz * nz);
+    memcpy(W.qt, qt, sizeof(double) * (N + 1) * nz);
+    memcpy(W.dyn, e, sizeof(double) * N * nx);
+    if (riccati_factor(&W)) return OMF_QPFAIL;
+    riccati_solve(&W);
+    memcpy(dz, W.ddz, sizeof(double) * (N + 1) * nz);
+    memcpy(dpi, W.dpi, sizeof(double) * (N + 1) * nx);
+    return 0;
+}
+
+/* One predictor-corrector iteration of the interior-point method on a given QP: H [(N+1) nz
+   nz], g [(N+1) nz], gap [N nx], A, B as for omf_test_riccati; rows G [R nz], cv [R],
+   rmask [R] (0 off, 1 hard, 2 soft with L1 weight rho), R = N (2 nu + M) + M + 1 rows in
+   the solver's order. The iterate dz [(N+1) nz], pi [(N+1) nx], t, lam, s, sig [R] is
+   updated in place; step gets the direction (ddz, dpi, dt, dlam, ds, dsig, concatenated),
+   stats the IPS_* values. dopt: DO_FRAC_BOUNDARY is used. Returns 0, OMF_QPFAIL or
+   OMF_BADDIMS. */
+int omf_test_ipm_iteration(int N, const double* dopt, double rho, const double* A,
+                           const double* B, const double* H, const double* g, const double* gap,
+                           const double* G, const double* cv, const int* rmask, double* dz,
+                           double* pi, double* t, double* lam, double* s, double* sig,
+                           double* step, double* stats, double* work, int* iwork) {
+    dims_t d;
+    ws_t W;
+    if (!dims_ok(N, NU, MM)) return OMF_BADDIMS;
+    set_dims(&d, N);
+    ws_bind(&W, &d, work, iwork);
+    int nx = NX, nu = NU, nz = NZ, R = rows_total(&d);
+    size_t nzb = sizeof(double) * (N + 1) * nz, nxb = sizeof(double) * (N + 1) * nx;
+    size_t rb = sizeof(double) * R;
+    memcpy(W.cur.A, A, sizeof(double) * N * nx * nx);
+    memcpy(W.cur.B, B, sizeof(double) * N * nx * nu);
+    memcpy(W.H, H, nzb * nz);
+    memcpy(W.g, g, nzb);
+    memcpy(W.gap, gap, sizeof(double) * N * nx);
+    memcpy(W.G, G, rb * nz);
+    memcpy(W.cv, cv, rb);
+    memcpy(W.rmask, rmask, sizeof(int) * R);
+    index_rows(&W);
+    memcpy(W.dz, dz, nzb);
+    memcpy(W.pi, pi, nxb);
+    memcpy(W.t, t, rb);
+    memcpy(W.lam, lam, rb);
+    memcpy(W.s, s, rb);
+    memcpy(W.sig, sig, rb);
+    int ncomp = ipm_ncomp(&W);
+    double mu = ipm_mu(&W, ncomp);
+    ipm_residuals(&W, &stats[IPS_RES_P], &stats[IPS_RES_D]);
+    stats[IPS_MU] = mu;
+    if (ipm_iteration(&W, rho, dopt[DO_FRAC_BOUNDARY], ncomp, mu, stats)) return OMF_QPFAIL;
+    double* out = step;
+    memcpy(out, W.ddz, nzb); out += (N + 1) * nz;
+    memcpy(out, W.dpi, nxb); out += (N + 1) * nx;
+    memcpy(out, W.dt_, rb); out += R;
+    memcpy(out, W.dlam, rb); out += R;
+    memcpy(out, W.ds, rb); out += R;
+    memcpy(out, W.dsig, rb);
+    memcpy(dz, W.dz, nzb);
+    memcpy(pi, W.pi, nxb);
+    memcpy(t, W.t, rb);
+    memcpy(lam, W.lam, rb);
+    memcpy(s, W.s, rb);
+    memcpy(sig, W.sig, rb);
     return 0;
 }

@@ -81,6 +81,17 @@ enum omf_info {
 #define OMF_MAX_N 2000 /* longest horizon */
 #define OMF_MAX_M 64   /* most obstacle slots */
 
+/* Test statistics of omf_test_ipm_iteration (stats). */
+enum omf_ipm_stat {
+    IPS_MU = 0,      /* complementarity at the given iterate */
+    IPS_RES_P = 1,   /* primal residual (inf-norm) at the given iterate */
+    IPS_RES_D = 2,   /* dual residual (inf-norm) at the given iterate */
+    IPS_SIGMA = 3,   /* centring parameter of the corrector */
+    IPS_ALPHA_P = 4, /* primal step length */
+    IPS_ALPHA_D = 5, /* dual step length */
+    IPS_LEN = 6
+};
+
 int omf_work_size(int N, int nu, int M, long long* n_double, long long* n_int);
 
 int omf_solve(const int* iopt, const double* dopt, const double* x0, const double* ref,
@@ -92,5 +103,15 @@ int omf_evaluate(const int* iopt, const double* dopt, const double* ref, const d
                  const double* gamma, const double* offset, const double* obs, const int* obs_on,
                  const double* term, const double* X, const double* U, double* work, int* iwork,
                  double* info);
+
+int omf_test_riccati(int N, const double* A, const double* B, const double* Ht,
+                     const double* qt, const double* e, double* dz, double* dpi, double* work,
+                     int* iwork);
+
+int omf_test_ipm_iteration(int N, const double* dopt, double rho, const double* A,
+                           const double* B, const double* H, const double* g, const double* gap,
+                           const double* G, const double* cv, const int* rmask, double* dz,
+                           double* pi, double* t, double* lam, double* s, double* sig,
+                           double* step, double* stats, double* work, int* iwork);
 
 #endif /* OMF_SQP_H */
