@@ -255,11 +255,18 @@ def test_terminal_set_is_soft_and_reported() -> None:
     assert info.terminal_violation_m > 3.0
 
 
-def test_too_many_obstacles_refused(mpc: NMPC) -> None:
-    with pytest.raises(ValueError, match="max_obstacles=8"):
-        mpc.set_obstacles([Obstacle(float(i), 5.0, 0.1) for i in range(9)])
+def test_more_obstacles_than_slots_accepted(mpc: NMPC) -> None:
+    """Nine obstacles for eight slots: accepted; the one out of reach is not considered."""
+    obstacles = [Obstacle(1.0 + 0.3 * i, 2.0, 0.1) for i in range(8)] + [Obstacle(60, 0, 0.1)]
+    mpc.reset()
+    mpc.set_obstacles(obstacles)
+    assert len(mpc.obstacles) == 9
+    u, info = mpc.make_step(np.zeros(3), np.array([1.0, 0.0, 0.0]), mode_gamma(0))
+    assert info.ok
+    assert (info.obstacles_considered, info.obstacles_dropped) == (8, 0)
     with pytest.raises(ValueError, match=r"obstacles\[0\]"):
         mpc.set_obstacles([(1.0, 2.0, 0.3)])  # type: ignore[list-item]
+    mpc.set_obstacles([])
 
 
 # --- robustness -----------------------------------------------------------------------------

@@ -22,6 +22,11 @@ from omnifault.control.buffers import SolverBuffers
 from omnifault.control.build import CompilerUnavailable
 from omnifault.control.codes import Info, SolverStatus
 from omnifault.control.ipopt_backend import IpoptBackend
+from omnifault.control.obstacle_slots import (
+    assign_slots,
+    select_obstacles,
+    top_speed_per_wheel_speed,
+)
 from omnifault.control.outcome import StepInfo, classify_solve
 from omnifault.control.problem import OCPFunctions, evaluate_trajectory, ocp_functions
 from omnifault.control.reference import shape_around_obstacles
@@ -103,6 +108,7 @@ class NMPC:
         self._ref = np.zeros((self.N + 1, 3))
         self._zero = np.zeros(self.n)
         self._zero.setflags(write=False)
+        self._speed_per_wheel_speed = top_speed_per_wheel_speed(params)
         self._set_obstacle_arrays([])
         self.reset()
 
@@ -171,18 +177,17 @@ class NMPC:
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
         """Set the circular obstacles (parameters of the compiled problem; no rebuild).
 
+        Any number is accepted. Up to ``settings.max_obstacles`` they all occupy the compiled
+        slots; with more, each step fills the slots with the ones that matter (see
+        :mod:`omnifault.control.obstacle_slots`) and :class:`StepInfo` reports how many were
+        considered and how many within reach were dropped.
+
         Raises
         ------
         ValueError
-            More obstacles than ``settings.max_obstacles`` or not :class:`Obstacle` objects.
+            An element is not an :class:`Obstacle`.
         """
         obstacles = list(obstacles)
-        m = self.settings.max_obstacles
-        if len(obstacles) > m:
-            raise ValueError(
-                f"{len(obstacles)} obstacles given but the controller was compiled for "
-                f"max_obstacles={m}; raise settings.max_obstacles"
-            )
         for i, o in enumerate(obstacles):
             if not isinstance(o, Obstacle):
                 raise ValueError(
@@ -190,21 +195,60 @@ class NMPC:
                 )
         self._set_obstacle_arrays(obstacles)
         self._clear_side_memory()
-        self._write_slots(self.backend.buffers)
+        if len(obstacles) <= self.settings.max_obstacles:  # each in its own slot, for good
+            self._slot_ids[: len(obstacles)] = np.arange(len(obstacles))
+        self._write_slots(self.backend.buffers, self._slot_ids)
 
     def _set_obstacle_arrays(self, obstacles: list[Obstacle]) -> None:
         inflate = self.footprint_radius + self.settings.obstacle_margin
         self._obstacles = obstacles
         self._centres = np.array([[o.x, o.y] for o in obstacles], dtype=float).reshape(-1, 2)
         self._radii = np.array([o.radius + inflate for o in obstacles], dtype=float)
+        self._slot_ids = np.full(self.settings.max_obstacles, -1, dtype=np.intp)
 
-    def _write_slots(self, buf: SolverBuffers) -> None:
-        """Slot ``i`` holds obstacle ``i``; the rest are disabled (and far away)."""
+    def _write_slots(self, buf: SolverBuffers, ids: NDArray[np.intp]) -> None:
+        """Slot ``i`` holds obstacle ``ids[i]`` (``-1``: disabled, far away)."""
         buf.obs[:] = (_FAR, _FAR, 0.0)
         buf.obs_on[:] = 0
-        for j in range(len(self._obstacles)):
-            buf.obs[j] = (self._centres[j, 0], self._centres[j, 1], self._radii[j])
-            buf.obs_on[j] = 1
+        for slot, j in enumerate(ids):
+            if j >= 0:
+                buf.obs[slot] = (self._centres[j, 0], self._centres[j, 1], self._radii[j])
+                buf.obs_on[slot] = 1
+
+    def _reach(self, offset: FloatArray) -> float:
+        """Gap to an inflated obstacle below which the robot may touch it within the horizon
+        [m]: horizon time times the top speed (wheel bound plus the largest stuck offset)."""
+        wheel = self.params.max_wheel_speed + float(np.max(np.abs(offset), initial=0.0))
+        top = self._speed_per_wheel_speed * wheel
+        return self.N * self.dt * top + self.settings.obstacle_reach_margin
+
+    def _choose_obstacles(
+        self, xv: FloatArray, offset: FloatArray, guide_xy: FloatArray | None
+    ) -> tuple[NDArray[np.intp], int]:
+        """Obstacles for the slots at this pose (ascending indices) and how many are within
+        reach; every obstacle when they all fit."""
+        n_obs = len(self._obstacles)
+        k = self.settings.max_obstacles
+        if n_obs <= k:
+            return self._slot_ids[:n_obs], 0
+        return select_obstacles(self._centres, self._radii, xv[:2], self._reach(offset), k,
+                                guide_xy)  # fmt: skip
+
+    def _fill_slots(self, xv: FloatArray, offset: FloatArray) -> tuple[NDArray[np.intp], int]:
+        """Choose this step's obstacles and write the slots that changed. Returns the chosen
+        (ascending indices) and the number dropped (within reach, no slot)."""
+        guide = self.backend.buffers.X[:, :2] if self._has_solution else None
+        chosen, n_reach = self._choose_obstacles(xv, offset, guide)
+        if len(self._obstacles) <= self.settings.max_obstacles:
+            return chosen, 0
+        ids = assign_slots(self._slot_ids, chosen)
+        if not np.array_equal(ids, self._slot_ids):
+            self._slot_ids = ids
+            self._write_slots(self.backend.buffers, ids)
+        unchosen = np.ones(len(self._obstacles), dtype=bool)
+        unchosen[chosen] = False
+        self._sides[unchosen] = 0  # out of the way: a fresh side when it comes back
+        return chosen, n_reach - chosen.size
 
     # --- one step -----------------------------------------------------------------------
     def _reference(self, ref: ArrayLike) -> FloatArray:
@@ -270,17 +314,27 @@ class NMPC:
             reference=r.copy(),
         )
 
-    def _shape(self, r: FloatArray, xv: FloatArray) -> FloatArray:
-        """Bend the reference around the obstacles, with the detour sides remembered."""
-        if not self.settings.shape_reference or not self._obstacles:
+    def _shape(self, r: FloatArray, xv: FloatArray, chosen: NDArray[np.intp]) -> FloatArray:
+        """Bend the reference around the chosen obstacles, with the detour sides remembered
+        per obstacle of the full list."""
+        if not self.settings.shape_reference or not chosen.size:
             return r
         b = self.backend.buffers
         guide = b.X[:, :2] if self._has_solution else None
-        k = len(self._obstacles)
-        return shape_around_obstacles(
-            r, self._centres, self._radii, self._sides[:k], xv[:2], guide, self._side_dirs[:k],
-            clearance=self.settings.reference_clearance,
+        clearance = self.settings.reference_clearance
+        k = chosen.size
+        if k == len(self._obstacles):  # all of them: the memory arrays themselves
+            return shape_around_obstacles(
+                r, self._centres, self._radii, self._sides[:k], xv[:2], guide,
+                self._side_dirs[:k], clearance=clearance,
+            )  # fmt: skip
+        sides, dirs = self._sides[chosen], self._side_dirs[chosen]
+        out = shape_around_obstacles(
+            r, self._centres[chosen], self._radii[chosen], sides, xv[:2], guide, dirs,
+            clearance=clearance,
         )  # fmt: skip
+        self._sides[chosen], self._side_dirs[chosen] = sides, dirs
+        return out
 
     def _set_parameters(
         self, xv: FloatArray, r: FloatArray, g: FloatArray, o: FloatArray,
@@ -407,12 +461,18 @@ class NMPC:
         n_failed = int(failed.sum())
         if n_failed >= 2 or self.n - n_failed < 2:
             return self._stop(t0, xv, r, g, o, failed)
-        r = self._shape(r, xv)
+        chosen, dropped = self._fill_slots(xv, o)
+        r = self._shape(r, xv, chosen)
         self._set_parameters(xv, r, g, o, failed)
         code, note = self._solve(xv, g, o, failed)
         u, info = self._outcome(code, xv, r, g, o, failed)
+        if dropped:
+            note = _join(note, f"{dropped} obstacles within reach left out: only "
+                               f"{self.settings.max_obstacles} slots")  # fmt: skip
         info.message = _join(info.message, note)
         info.message = info.message or ("" if info.status == "converged" else info.status)
+        info.obstacles_considered = int(chosen.size)
+        info.obstacles_dropped = int(dropped)
         self._u_prev = u.copy()
         info.solve_time_s = time.perf_counter() - t0
         return u, info
@@ -477,7 +537,8 @@ class NMPC:
         Returns ``cost`` (as in :class:`StepInfo`), ``max_violation_m`` and
         ``terminal_violation_m``. ``compiled=True`` evaluates with the back-end's compiled
         model (``Backend.compiled``; the structured SQP) instead of the CasADi functions
-        (both must agree). No shaping of the reference is applied here.
+        (both must agree). The obstacles are those :meth:`make_step` would put into the
+        slots at ``x`` for this plan; no shaping of the reference is applied here.
         """
         if compiled and not self.backend.compiled:
             raise ValueError(
@@ -502,6 +563,11 @@ class NMPC:
             X[k + 1, :3] = step_exact(self.params, X[k, :3], Ua[k], self.dt, g, o)
             X[k + 1, 3:] = Ua[k]
         buf.U[:] = Ua
+        if len(self._obstacles) > self.settings.max_obstacles:
+            chosen, _ = self._choose_obstacles(xv, o, X[:, :2])
+            ids = np.full(self.settings.max_obstacles, -1, dtype=np.intp)
+            ids[: chosen.size] = chosen
+            self._write_slots(buf, ids)
         if compiled:
             ev = self.backend.evaluate(buf)
         else:

@@ -46,7 +46,7 @@ class StepInfo:
     predicted : ndarray, shape (N+1, 3)
         Predicted poses.
     message : str
-        Details (solver status, why a fallback happened).
+        Details (solver status, why a fallback happened, obstacles dropped).
     planned : ndarray, shape (N, n)
         Planned wheel-speed commands.
     qp_iterations : int
@@ -57,6 +57,11 @@ class StepInfo:
         Violation of the optional terminal set [m].
     reference : ndarray, shape (N+1, 3)
         The reference the controller tracked (after shaping around obstacles).
+    obstacles_considered : int
+        Obstacles in the compiled slots at this step (constraints of the solve; 0 without
+        a solve).
+    obstacles_dropped : int
+        Obstacles within reach of the horizon that did not fit into the slots.
     """
 
     status: str
@@ -71,6 +76,8 @@ class StepInfo:
     max_gap: float = 0.0
     terminal_violation_m: float = 0.0
     reference: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    obstacles_considered: int = 0
+    obstacles_dropped: int = 0
 
     @property
     def ok(self) -> bool:

@@ -150,7 +150,17 @@ class NMPCSettings(BaseModel):
         default=1000.0, gt=0, description="exact L1 penalty on obstacle violation [cost per m]"
     )
     max_obstacles: int = Field(
-        default=8, ge=0, le=MAX_OBSTACLE_SLOTS, description="obstacle slots of the compiled problem"
+        default=8,
+        ge=0,
+        le=MAX_OBSTACLE_SLOTS,
+        description="obstacle slots of the compiled problem; with more obstacles the nearest "
+        "ones within reach of the horizon fill the slots at each step",
+    )
+    obstacle_reach_margin: float = Field(
+        default=0.5,
+        ge=0,
+        description="an obstacle is within reach when its inflated disc is closer to the robot "
+        "than horizon * dt * top body speed plus this [m]",
     )
     reference: Literal["path", "setpoint"] = Field(
         default="path", description="'path': along the polyline at path_speed; 'setpoint': waypoint"
