@@ -5,8 +5,12 @@ compiled together with the hand-written solver ``csrc/omf_sqp.c`` (and its inter
 ``csrc/omf_sqp.h``) by the machine's C compiler (``$CC``, default ``gcc``). The shared
 library is cached under a directory keyed by the SHA-256 of all sources and flags, so a
 geometry is compiled once per machine (about two seconds); later processes load it directly.
-Writes are atomic (temporary file + rename), so concurrent workers may build the same key
-safely.
+
+Beside the library a record ``libomf_sqp.so.sha256`` holds the SHA-256 of the library as
+built. A cached library is used only if it matches its record; a missing record or a
+mismatch (a truncated or overwritten file) is rebuilt with a :class:`RuntimeWarning` naming
+the path. All writes are atomic (temporary file + rename), so concurrent workers may build
+the same key safely.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,10 +34,12 @@ CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-math-errno")
 #: hand-written sources compiled with the generated model
 SOURCES = ("omf_sqp.c", "omf_sqp.h")
 LIBRARY = "libomf_sqp.so"
+#: suffix of the checksum record beside the library
+RECORD_SUFFIX = ".sha256"
 
 
 class CompilerUnavailable(RuntimeError):
-    """No working C compiler: the native solver cannot be built."""
+    """No working C compiler, or the native solver cannot be built or loaded."""
 
 
 def default_cache_dir() -> Path:
@@ -79,6 +86,47 @@ class BuildInfo:
     compile_time_s: float
 
 
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 16), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def record_path(lib: Path) -> Path:
+    """The checksum record of a library: ``<lib>.sha256``."""
+    return lib.with_name(lib.name + RECORD_SUFFIX)
+
+
+def verify_library(lib: Path) -> str | None:
+    """``None`` if ``lib`` matches its checksum record, else why not (missing, mismatch)."""
+    rec = record_path(lib)
+    try:
+        expected = rec.read_text().strip()
+    except OSError:
+        return f"no checksum record {rec.name}"
+    try:
+        actual = file_sha256(lib)
+    except OSError as exc:
+        return f"unreadable ({exc})"
+    if actual != expected:
+        return f"SHA-256 {actual[:12]}... does not match the record {expected[:12]}..."
+    return None
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def _read_sources() -> dict[str, str]:
     out = {}
     for name in SOURCES:
@@ -115,7 +163,8 @@ def _library_path(root: Path, key: str, explicit_root: bool) -> Path:
 
 
 def _compile(files: dict[str, str], defines: tuple[str, ...], cc: str, lib: Path) -> None:
-    """Compile into a temporary directory beside ``lib``, then move the library into place."""
+    """Compile into a temporary directory beside ``lib``, then move the library and its
+    checksum record into place (atomically, library first)."""
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
         for name, text in files.items():
             Path(tmp, name).write_text(text)
@@ -129,7 +178,9 @@ def _compile(files: dict[str, str], defines: tuple[str, ...], cc: str, lib: Path
             raise CompilerUnavailable(
                 f"compiling the NMPC solver failed ({' '.join(cmd)}):\n{proc.stderr[-2000:]}"
             )
+        digest = file_sha256(out)
         os.replace(out, lib)  # atomic: concurrent builders of the same key are harmless
+        _write_atomic(record_path(lib), digest + "\n")
         for name in files:
             dst = lib.parent / name
             if not dst.exists():
@@ -137,7 +188,7 @@ def _compile(files: dict[str, str], defines: tuple[str, ...], cc: str, lib: Path
 
 
 def build_library(fns: OCPFunctions, cache_dir: str | os.PathLike[str] | None = None) -> BuildInfo:
-    """Generate, compile (unless cached) and return the path of the library.
+    """Generate, compile (unless cached and verified) and return the path of the library.
 
     Raises
     ------
@@ -152,7 +203,14 @@ def build_library(fns: OCPFunctions, cache_dir: str | os.PathLike[str] | None = 
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     lib = _library_path(root, key, explicit_root=cache_dir is not None)
     if lib.exists():
-        return BuildInfo(path=lib, key=key, compiled=False, compile_time_s=0.0)
+        problem = verify_library(lib)
+        if problem is None:
+            return BuildInfo(path=lib, key=key, compiled=False, compile_time_s=0.0)
+        warnings.warn(
+            f"cached NMPC solver {lib} is not usable ({problem}); rebuilding it",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     t0 = time.perf_counter()
     _compile(files, defines, cc, lib)
     return BuildInfo(path=lib, key=key, compiled=True, compile_time_s=time.perf_counter() - t0)

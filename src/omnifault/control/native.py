@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from omnifault.control.buffers import SolverBuffers
+from omnifault.control.build import CompilerUnavailable
 from omnifault.control.codes import IntOption, RealOption, SolverStatus
 
 _LIBS: dict[str, ctypes.CDLL] = {}
@@ -34,10 +35,19 @@ _SIGNATURES: dict[str, list[Any]] = {
 
 
 def load_library(path: Path) -> ctypes.CDLL:
-    """Load (once per process) a solver library."""
+    """Load (once per process) a verified solver library.
+
+    Raises
+    ------
+    CompilerUnavailable
+        The file cannot be loaded as a shared library (the path is named).
+    """
     key = str(path)
     if key not in _LIBS:
-        lib = ctypes.CDLL(key)
+        try:
+            lib = ctypes.CDLL(key)
+        except OSError as exc:
+            raise CompilerUnavailable(f"cannot load the NMPC solver library {key}: {exc}") from exc
         for name, argtypes in _SIGNATURES.items():
             fn = getattr(lib, name)
             fn.argtypes = argtypes
