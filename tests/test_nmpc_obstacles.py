@@ -156,3 +156,24 @@ def test_cluttered_room_closed_loop(n_obstacles: int) -> None:
         f"p95 {np.percentile(t, 95):.3f} ms, max {t.max():.3f} ms; in slots up to "
         f"{max(considered)}, dropped up to {max(dropped)} (mean {np.mean(dropped):.1f})"
     )
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_evaluate_fills_the_slots_for_the_plan(compiled: bool) -> None:
+    """Two slots, four obstacles (inflated radius 0.4 m): one out of reach, one 0.4 m ahead
+    of the straight plan, one behind, one beside. The two nearest the plan take the slots:
+    the violation of the one ahead is counted; compiled and CasADi evaluations agree."""
+    s = NMPCSettings(horizon=10, max_obstacles=2)
+    mpc = NMPC(P, s, FOOTPRINT)
+    far, beside, ahead, behind = (Obstacle(30.0, 0.0, 0.1), Obstacle(0.0, -1.2, 0.1),
+                                  Obstacle(0.4, 0.0, 0.1), Obstacle(-1.0, 0.0, 0.1))  # fmt: skip
+    mpc.set_obstacles([far, beside, ahead, behind])
+    v = 0.05  # m/s along body x
+    omega = np.linalg.pinv(P.wheel_radius * P.S_body_pinv[:2]) @ np.array([v, 0.0])
+    U = np.tile(omega, (s.horizon, 1))
+    out = mpc.evaluate(np.zeros(3), U, np.zeros(3), mode_gamma(0), compiled=compiled)
+    x_k = v * s.dt * np.arange(1, s.horizon + 1)  # the plan ends 0.35 m from the centre
+    assert out["max_violation_m"] == pytest.approx(0.4 - (0.4 - x_k[-1]), abs=1e-6)
+    other = mpc.evaluate(np.zeros(3), U, np.zeros(3), mode_gamma(0), compiled=not compiled)
+    assert out["cost"] == pytest.approx(other["cost"], rel=1e-9)
+    assert mpc.backend.buffers.obs_on.sum() == 0  # the controller's own slots untouched
