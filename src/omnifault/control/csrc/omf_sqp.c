@@ -504,12 +504,11 @@ static void index_rows(ws_t* W) {
     }
 }
 
-/* Build the Gauss-Newton QP (in the step dz) at the current iterate. */
-static void build_qp(ws_t* W, const prob_t* P, const double* X, const double* U,
-                     const double* lam, int curvature) {
-    const dims_t* d = &W->d;
+/* Gauss-Newton cost blocks H_k = J_k^T J_k, g_k = J_k^T r_k (failed inputs decoupled) and
+   the dynamics gaps at the current iterate. */
+static void build_costs(ws_t* W, const prob_t* P, const double* X, const double* U) {
     const lin_t* L = &W->cur;
-    int nx = NX, nu = NU, nz = NZ, nr = NR, M = MM, N = d->N;
+    int nx = NX, nu = NU, nz = NZ, nr = NR, N = W->d.N;
     double* J = W->tmp1; /* nr x nz */
     for (int k = 0; k < N; ++k) {
         /* J = [Jx Ju] (nr x nz) */
@@ -552,7 +551,15 @@ static void build_qp(ws_t* W, const prob_t* P, const double* X, const double* U,
             g[i] = acc;
         }
     }
-    /* rows */
+}
+
+/* Inequality rows (G, cv, rmask) at the current iterate: wheel bounds (hard), obstacles
+   and the terminal set (soft); with curvature, active obstacle rows add their convexified
+   curvature to H. */
+static void build_rows(ws_t* W, const prob_t* P, const double* U, const double* lam,
+                       int curvature) {
+    const lin_t* L = &W->cur;
+    int nx = NX, nu = NU, nz = NZ, M = MM, N = W->d.N;
     for (int k = 0; k <= N; ++k) {
         int nrow = (k < N) ? NS : NT;
         int base = k * NS;
@@ -595,6 +602,13 @@ static void build_qp(ws_t* W, const prob_t* P, const double* X, const double* U,
             if (curvature && mask == 2 && lam[ri] > 0.0) add_curvature(W, P, k, q, ri, lam[ri]);
         }
     }
+}
+
+/* Build the Gauss-Newton QP (in the step dz) at the current iterate. */
+static void build_qp(ws_t* W, const prob_t* P, const double* X, const double* U,
+                     const double* lam, int curvature) {
+    build_costs(W, P, X, U);
+    build_rows(W, P, U, lam, curvature);
     index_rows(W);
 }
 
@@ -1241,6 +1255,101 @@ static int initial_guess(ws_t* W, const prob_t* P, int* warm, double* X, double*
     return 0;
 }
 
+typedef struct {
+    double rho_qp;       /* L1 weight in QP units (the QP holds half the cost) */
+    double dual_floor;   /* floor of warm-started slacks and duals */
+    double tol_du, tol_dx, tol_eq;
+    int max_ipm, curvature;
+    ipm_opts_t ipm;
+    ls_opts_t ls;
+} sqp_opts_t;
+
+typedef struct {
+    double J, maxv, tv, maxgap; /* cost, obstacle and terminal violation, largest gap */
+    double step_inf, nu_pen;    /* last accepted step (inf-norm), merit weight on the gaps */
+    int ipm_total, ls_total, ipm_fail;
+} sqp_state_t;
+
+static void sqp_options(sqp_opts_t* o, const int* iopt, const double* dopt) {
+    o->rho_qp = 0.5 * dopt[DO_RHO];
+    o->dual_floor = dopt[DO_DUAL_FLOOR];
+    o->tol_du = dopt[DO_TOL_DU];
+    o->tol_dx = dopt[DO_TOL_DX];
+    o->tol_eq = dopt[DO_TOL_EQ];
+    o->max_ipm = iopt[IO_MAXIPM];
+    o->curvature = iopt[IO_CURV];
+    o->ipm.tol_mu = dopt[DO_TOL_MU];
+    o->ipm.tol_p = dopt[DO_TOL_QP_PRIMAL];
+    o->ipm.tol_d = dopt[DO_TOL_QP_DUAL];
+    o->ipm.frac = dopt[DO_FRAC_BOUNDARY];
+    o->ls.armijo = dopt[DO_ARMIJO];
+    o->ls.backtrack = dopt[DO_LS_BACKTRACK];
+    o->ls.max_ls = iopt[IO_MAXLS];
+}
+
+/* One SQP iteration from (X, U, lam, pi) with its model in W->cur: the Gauss-Newton QP,
+   its interior-point solve (from the duals lam when warm_duals, else cold), the merit line
+   search and the step. Returns OMF_CONVERGED, OMF_MAXITER (not converged yet) or the
+   failure. */
+static int sqp_iteration(ws_t* W, const prob_t* P, const sqp_opts_t* o, int warm_duals,
+                         double* X, double* U, double* lam, double* pi, sqp_state_t* st) {
+    int N = W->d.N, nx = NX, nu = NU, R = rows_total(&W->d);
+    if (!isfinite(st->J)) return OMF_NONFINITE;
+    build_qp(W, P, X, U, lam, o->curvature);
+    ipm_init(W, warm_duals ? lam : NULL, pi, o->rho_qp, o->dual_floor);
+    double mu = 0.0;
+    int nit = ipm_solve(W, o->rho_qp, &o->ipm, o->max_ipm, &mu);
+    if (nit < 0) return OMF_QPFAIL;
+    st->ipm_total += nit;
+    if (nit >= o->max_ipm) st->ipm_fail += 1;
+    /* multipliers of the QP are the new NLP multiplier estimates (in units of the full
+       cost: the QP is scaled by one half) */
+    double pimax = 0.0;
+    for (int i = 0; i < (N + 1) * nx; ++i) pimax = fmax(pimax, fabs(W->pi[i]));
+    st->nu_pen = fmax(st->nu_pen, OMF_MERIT_FACTOR * 2.0 * pimax + OMF_MERIT_MARGIN);
+    double g1 = gap_norm1(W, &W->cur, X, &st->maxgap);
+    double phi0 = st->J + st->nu_pen * g1;
+    double qdec = predicted_decrease(W, P, st->nu_pen, g1);
+    double su, sx;
+    step_norms(W, &su, &sx);
+    ls_result_t ls;
+    int accepted = line_search(W, P, X, U, st->J, phi0, qdec, st->nu_pen, &o->ls, &ls);
+    st->ls_total += ls.steps;
+    if (!accepted) return OMF_LINESEARCH;
+    double alpha = ls.alpha;
+    memcpy(X, W->Xt, sizeof(double) * (N + 1) * nx);
+    memcpy(U, W->Ut, sizeof(double) * N * nu);
+    {
+        lin_t tmp = W->cur;
+        W->cur = W->trial;
+        W->trial = tmp;
+    }
+    st->J = ls.J;
+    st->maxv = ls.viol;
+    st->tv = ls.term_viol;
+    /* multipliers: convex combination towards the QP's */
+    for (int i = 0; i < R; ++i) lam[i] = (1.0 - alpha) * lam[i] + alpha * W->lam[i];
+    for (int i = 0; i < (N + 1) * nx; ++i) pi[i] = (1.0 - alpha) * pi[i] + alpha * W->pi[i];
+    st->step_inf = alpha * fmax(su, sx);
+    gap_norm1(W, &W->cur, X, &st->maxgap);
+    if (su <= o->tol_du && sx <= o->tol_dx && st->maxgap <= o->tol_eq) return OMF_CONVERGED;
+    return OMF_MAXITER;
+}
+
+static void write_info(double* info, int status, int it, const sqp_state_t* st) {
+    info[INF_STATUS] = status;
+    info[INF_SQP_ITER] = it;
+    info[INF_IPM_ITER] = st->ipm_total;
+    info[INF_COST] = st->J;
+    info[INF_MAX_VIOL] = st->maxv;
+    info[INF_GAP] = st->maxgap;
+    info[INF_STEP] = st->step_inf;
+    info[INF_MERIT] = st->nu_pen;
+    info[INF_IPM_FAIL] = st->ipm_fail;
+    info[INF_LS_STEPS] = st->ls_total;
+    info[INF_TERM_VIOL] = st->tv;
+}
+
 /*
  * Solve the NMPC problem.
  *   iopt, dopt : options (enum omf_int_option, omf_real_option in omf_sqp.h)
@@ -1261,6 +1370,7 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
     dims_t d;
     ws_t W;
     prob_t P;
+    sqp_opts_t opt;
     int N = iopt[IO_N];
     for (int i = 0; i < INF_LEN; ++i) info[i] = 0.0;
     if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) {
@@ -1269,93 +1379,26 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
     }
     set_dims(&d, N);
     ws_bind(&W, &d, work, iwork);
-    const int nx = NX, nu = NU;
-    int R = rows_total(&d);
     prob_set(&P, iopt, dopt, x0, ref, qw, gamma, offset, obs, obs_on, fixed, term);
-    /* the QP works with half the cost (0.5 |r|^2), so the slack weight is halved too */
-    double rho_qp = 0.5 * P.rho;
-    int max_sqp = iopt[IO_MAXSQP], max_ipm = iopt[IO_MAXIPM], warm = iopt[IO_WARM];
-    double floor_ = dopt[DO_DUAL_FLOOR];
-    ipm_opts_t ipm_opt = {dopt[DO_TOL_MU], dopt[DO_TOL_QP_PRIMAL], dopt[DO_TOL_QP_DUAL],
-                          dopt[DO_FRAC_BOUNDARY]};
-    ls_opts_t ls_opt = {dopt[DO_ARMIJO], dopt[DO_LS_BACKTRACK], iopt[IO_MAXLS]};
-
+    sqp_options(&opt, iopt, dopt);
+    int max_sqp = iopt[IO_MAXSQP], warm = iopt[IO_WARM];
     if (initial_guess(&W, &P, &warm, X, U, lam, pi)) return OMF_NONFINITE;
     if (eval_model(&W, &P, X, U, &W.cur)) return OMF_NONFINITE;
-    double maxv = 0.0, tv = 0.0, maxgap = 0.0;
-    double J = model_cost(&W, &P, &W.cur, &maxv, &tv);
-    double nu_pen = OMF_MERIT_MARGIN; /* merit weight on the dynamics gaps */
-    for (int i = 0; i < (N + 1) * nx; ++i) nu_pen = fmax(nu_pen, 2.0 * fabs(pi[i]));
-    int status = OMF_MAXITER, ipm_total = 0, ls_total = 0, ipm_fail = 0;
-    double step_inf = 0.0;
-    int it;
+    sqp_state_t st = {0};
+    st.J = model_cost(&W, &P, &W.cur, &st.maxv, &st.tv);
+    st.nu_pen = OMF_MERIT_MARGIN;
+    for (int i = 0; i < (N + 1) * NX; ++i) st.nu_pen = fmax(st.nu_pen, 2.0 * fabs(pi[i]));
+    int status = OMF_MAXITER, it;
     for (it = 0; it < max_sqp; ++it) {
-        if (!isfinite(J)) {
-            status = OMF_NONFINITE;
-            break;
-        }
-        build_qp(&W, &P, X, U, lam, iopt[IO_CURV]);
-        ipm_init(&W, warm || it > 0 ? lam : NULL, pi, rho_qp, floor_);
-        double mu = 0.0;
-        int nit = ipm_solve(&W, rho_qp, &ipm_opt, max_ipm, &mu);
-        if (nit < 0) {
-            status = OMF_QPFAIL;
-            break;
-        }
-        ipm_total += nit;
-        if (nit >= max_ipm) ipm_fail += 1;
-        /* multipliers of the QP are the new NLP multiplier estimates (in units of the
-           full cost: the QP is scaled by one half) */
-        double pimax = 0.0;
-        for (int i = 0; i < (N + 1) * nx; ++i) pimax = fmax(pimax, fabs(W.pi[i]));
-        nu_pen = fmax(nu_pen, OMF_MERIT_FACTOR * 2.0 * pimax + OMF_MERIT_MARGIN);
-        double g1 = gap_norm1(&W, &W.cur, X, &maxgap);
-        double phi0 = J + nu_pen * g1;
-        double qdec = predicted_decrease(&W, &P, nu_pen, g1);
-        double su, sx;
-        step_norms(&W, &su, &sx);
-        ls_result_t ls;
-        int accepted = line_search(&W, &P, X, U, J, phi0, qdec, nu_pen, &ls_opt, &ls);
-        ls_total += ls.steps;
-        if (!accepted) {
-            status = OMF_LINESEARCH;
-            break;
-        }
-        double alpha = ls.alpha;
-        memcpy(X, W.Xt, sizeof(double) * (N + 1) * nx);
-        memcpy(U, W.Ut, sizeof(double) * N * nu);
-        {
-            lin_t tmp = W.cur;
-            W.cur = W.trial;
-            W.trial = tmp;
-        }
-        J = ls.J;
-        maxv = ls.viol;
-        tv = ls.term_viol;
-        /* multipliers: convex combination towards the QP's */
-        for (int i = 0; i < R; ++i) lam[i] = (1.0 - alpha) * lam[i] + alpha * W.lam[i];
-        for (int i = 0; i < (N + 1) * nx; ++i) pi[i] = (1.0 - alpha) * pi[i] + alpha * W.pi[i];
-        step_inf = alpha * fmax(su, sx);
-        gap_norm1(&W, &W.cur, X, &maxgap);
-        if (su <= dopt[DO_TOL_DU] && sx <= dopt[DO_TOL_DX] && maxgap <= dopt[DO_TOL_EQ]) {
-            status = OMF_CONVERGED;
-            ++it;
+        status = sqp_iteration(&W, &P, &opt, warm || it > 0, X, U, lam, pi, &st);
+        if (status != OMF_MAXITER) {
+            if (status == OMF_CONVERGED) ++it;
             break;
         }
     }
     if (status == OMF_MAXITER) it = max_sqp;
-    if (!all_finite(X, (N + 1) * nx) || !all_finite(U, N * nu)) status = OMF_NONFINITE;
-    info[INF_STATUS] = status;
-    info[INF_SQP_ITER] = it;
-    info[INF_IPM_ITER] = ipm_total;
-    info[INF_COST] = J;
-    info[INF_MAX_VIOL] = maxv;
-    info[INF_GAP] = maxgap;
-    info[INF_STEP] = step_inf;
-    info[INF_MERIT] = nu_pen;
-    info[INF_IPM_FAIL] = ipm_fail;
-    info[INF_LS_STEPS] = ls_total;
-    info[INF_TERM_VIOL] = tv;
+    if (!all_finite(X, (N + 1) * NX) || !all_finite(U, N * NU)) status = OMF_NONFINITE;
+    write_info(info, status, it, &st);
     return status;
 }
 
