@@ -93,3 +93,5 @@ def test_solver_metrics() -> None:
     s = solver_metrics([1.0, 2.0, 3.0, 0.0], ["converged", "fallback", "failed", "uncontrollable"])
     assert s == SolverMetrics(steps=3, median_ms=2.0, p95_ms=pytest.approx(2.9), max_ms=3.0,
                               failures=1, fallbacks=1)
+    s = solver_metrics([1.0, 2.0], ["converged", "converged"], [3, 8], [0, 2])
+    assert (s.obstacles_considered_max, s.obstacles_dropped_steps) == (8, 1)

@@ -22,7 +22,8 @@ METRIC_KEYS = [
     "faults", "detection", "solver", "wall_time_s",
 ]
 DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind"]
-SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks"]
+SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks",
+               "obstacles_considered_max", "obstacles_dropped_steps"]
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,8 @@ def sim() -> Simulator:
 def _strip_wall(m: dict[str, Any]) -> dict[str, Any]:
     stripped = without_timings(m)
     assert set(m) - set(stripped) == {"wall_time_s"}
-    assert set(stripped["solver"]) == {"steps", "failures", "fallbacks"}
+    assert set(stripped["solver"]) == {"steps", "failures", "fallbacks",
+                                       "obstacles_considered_max", "obstacles_dropped_steps"}
     return stripped
 
 
@@ -142,3 +144,26 @@ def test_oracle_detection_is_not_applicable(sim: Simulator) -> None:
     assert m["status"] == "completed"
     assert m["detection"]["detected"] is None and m["detection"]["delay_s"] is None
     assert m["detection"]["false_alarms"] == 0
+
+
+def test_hundreds_of_obstacles_run_and_the_metrics_say_how_many_were_used(sim: Simulator) -> None:
+    """A cluttered room: 300 obstacles away from a corridor; the NMPC keeps the nearest that
+    matter in its compiled slots and the metrics say how many."""
+    d = load_scenario("paper").model_dump(mode="json")
+    rng = np.random.default_rng(5)
+    obs = []
+    while len(obs) < 300:
+        x, y = rng.uniform(-6, 10), rng.uniform(-6, 10)
+        # keep the square of waypoints (0..4 x 0..4) and a margin clear
+        if -1.0 < x < 5.0 and -1.0 < y < 5.0:
+            continue
+        obs.append({"x": float(x), "y": float(y), "radius": 0.2})
+    d.update(name="cluttered", obstacles=obs, duration=45.0)
+    res = sim.run(d)
+    m = res.metrics
+    assert m.status == "completed" and m.collisions == 0
+    slots = res.mission.nmpc.max_obstacles
+    assert 0 < m.solver.obstacles_considered_max <= slots
+    assert res.obstacles_considered.max() == m.solver.obstacles_considered_max
+    df = res.to_pandas()
+    assert {"obstacles_considered", "obstacles_dropped"} <= set(df.columns)

@@ -156,6 +156,8 @@ def make_result(
         predicted=predicted,
         reference=q,
         waypoint_index=waypoint_index,
+        obstacles_considered=np.full(K, len(obs), dtype=np.int64),
+        obstacles_dropped=np.zeros(K, dtype=np.int64),
         q_end=q[-1].copy(),
         metrics=metrics,
         scenario={"waypoint_tolerance": 0.1},

@@ -83,6 +83,9 @@ class ControlStep:
         Every waypoint was reached.
     stop : bool
         The mission cannot go on (the robot was stopped as uncontrollable).
+    obstacles_considered, obstacles_dropped : int
+        Obstacles the planner kept as constraints of this step, and those within its reach it
+        had no room for.
     """
 
     u: FloatArray
@@ -98,6 +101,8 @@ class ControlStep:
     reference: FloatArray | None = None
     done: bool = False
     stop: bool = False
+    obstacles_considered: int = 0
+    obstacles_dropped: int = 0
 
 
 @runtime_checkable
@@ -316,4 +321,6 @@ class NMPCController:
         self._sent.append(u)
         ref_next = info.reference[1] if info.reference.shape[0] > 1 else None
         return ControlStep(u=u, status=info.status, solve_ms=solve_ms, predicted=info.predicted,
-                           reference=ref_next, done=done, **common)  # fmt: skip
+                           reference=ref_next, done=done,
+                           obstacles_considered=info.obstacles_considered,
+                           obstacles_dropped=info.obstacles_dropped, **common)  # fmt: skip

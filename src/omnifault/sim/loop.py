@@ -238,7 +238,8 @@ class Simulator:
             collisions=collisions,
             faults=[FaultRecord(f.wheel, f.time, f.kind.value) for f in mission.faults.faults],
             detection=_detection(mission, ctrl, bound),
-            solver=solver_metrics(tr.solve_ms, tr.solver_status),
+            solver=solver_metrics(tr.solve_ms, tr.solver_status, tr.obstacles_considered,
+                                  tr.obstacles_dropped),
         )  # fmt: skip
         metrics = metrics.replace(wall_time_s=time.perf_counter() - wall0)
         return SimResult(

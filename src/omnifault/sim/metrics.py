@@ -55,7 +55,9 @@ class DetectionMetrics:
 
 @dataclass(frozen=True)
 class SolverMetrics:
-    """Solve times [ms] of the steps whose planner ran, and the failures and fallbacks."""
+    """Solve times [ms] of the steps whose planner ran, the failures and fallbacks, and the
+    obstacles: most kept as constraints at one step, and steps at which some obstacle within
+    the horizon's reach had no room in the compiled slots."""
 
     steps: int = 0
     median_ms: float | None = None
@@ -63,6 +65,8 @@ class SolverMetrics:
     max_ms: float | None = None
     failures: int = 0
     fallbacks: int = 0
+    obstacles_considered_max: int = 0
+    obstacles_dropped_steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -102,9 +106,20 @@ class MissionMetrics:
         return dataclasses.replace(self, **changes)
 
 
-def solver_metrics(solve_ms: ArrayLike, statuses: Sequence[str]) -> SolverMetrics:
+def solver_metrics(
+    solve_ms: ArrayLike,
+    statuses: Sequence[str],
+    considered: ArrayLike = (),
+    dropped: ArrayLike = (),
+) -> SolverMetrics:
     """Solve-time statistics of the steps whose planner ran (not ``done``/``uncontrollable``
-    /``skipped``/``scripted``)."""
+    /``skipped``/``scripted``) and the obstacle counts per step."""
+    c = np.asarray(considered, dtype=np.int64)
+    d = np.asarray(dropped, dtype=np.int64)
+    obstacles = {
+        "obstacles_considered_max": int(c.max(initial=0)),
+        "obstacles_dropped_steps": int(np.count_nonzero(d)),
+    }
     ms = np.asarray(solve_ms, dtype=float)
     idle = ("skipped", "uncontrollable", "done", "scripted")
     ran = np.array([s not in idle for s in statuses], dtype=bool)
@@ -112,7 +127,7 @@ def solver_metrics(solve_ms: ArrayLike, statuses: Sequence[str]) -> SolverMetric
     failures = sum(s == "failed" for s in statuses)
     fallbacks = sum(s == "fallback" for s in statuses)
     if ms.size == 0:
-        return SolverMetrics(failures=failures, fallbacks=fallbacks)
+        return SolverMetrics(failures=failures, fallbacks=fallbacks, **obstacles)
     return SolverMetrics(
         steps=int(ms.size),
         median_ms=float(np.median(ms)),
@@ -120,6 +135,7 @@ def solver_metrics(solve_ms: ArrayLike, statuses: Sequence[str]) -> SolverMetric
         max_ms=float(np.max(ms)),
         failures=int(failures),
         fallbacks=int(fallbacks),
+        **obstacles,
     )
 
 

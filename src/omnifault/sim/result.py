@@ -66,6 +66,8 @@ class SimResult:
     predicted : (K, N+1, 3) the controller's predicted horizon at each step (NaN where none)
     reference : (K, 3) the reference pose one step ahead (NaN where none)
     waypoint_index : (K,) index of the waypoint being tracked
+    obstacles_considered, obstacles_dropped : (K,) obstacles the planner kept as constraints, and
+        those within its reach it had no room for
     clearance : (K,) smallest clearance to any obstacle [m] (NaN without obstacles)
     tracking_error : (K,) distance to the reference polyline [m]
     q_end : (3,) true pose when the run ended (after the last command)
@@ -91,6 +93,8 @@ class SimResult:
     predicted: FloatArray
     reference: FloatArray
     waypoint_index: NDArray[np.int64]
+    obstacles_considered: NDArray[np.int64]
+    obstacles_dropped: NDArray[np.int64]
     solver_status: list[str]
     decided_kind: list[str]
     hypotheses: list[str]
@@ -163,7 +167,7 @@ class SimResult:
             if v.shape != (K, cols):
                 raise _shape_error(name, v, f"({K}, {cols})")
         for name in ("decided_mode", "clearance", "tracking_error", "solve_ms",
-                     "waypoint_index"):  # fmt: skip
+                     "waypoint_index", "obstacles_considered", "obstacles_dropped"):  # fmt: skip
             v = np.asarray(getattr(self, name))
             if v.shape != (K,):
                 raise _shape_error(name, v, f"({K},)")
@@ -209,6 +213,8 @@ class SimResult:
         cols["waypoint_index"] = self.waypoint_index
         for i, name in enumerate(("ref_x", "ref_y", "ref_phi")):
             cols[name] = self.reference[:, i]
+        cols["obstacles_considered"] = self.obstacles_considered
+        cols["obstacles_dropped"] = self.obstacles_dropped
         cols["solve_ms"] = self.solve_ms
         cols["solver_status"] = self.solver_status
         cols["clearance_m"] = self.clearance

@@ -33,6 +33,8 @@ class Trace:
     predicted: FloatArray
     reference: FloatArray
     waypoint_index: NDArray[np.int64]
+    obstacles_considered: NDArray[np.int64]
+    obstacles_dropped: NDArray[np.int64]
     solver_status: list[str]
     decided_kind: list[str]
 
@@ -53,7 +55,9 @@ class Trace:
             probs=np.zeros((K, n_hypotheses)), decided_mode=np.zeros(K, dtype=np.int64),
             model_gamma=np.ones((K, n)), solve_ms=np.zeros(K),
             predicted=np.full((K, 0, 3), np.nan), reference=np.full((K, 3), np.nan),
-            waypoint_index=np.zeros(K, dtype=np.int64), solver_status=[], decided_kind=[],
+            waypoint_index=np.zeros(K, dtype=np.int64),
+            obstacles_considered=np.zeros(K, dtype=np.int64),
+            obstacles_dropped=np.zeros(K, dtype=np.int64), solver_status=[], decided_kind=[],
         )  # fmt: skip
 
     def record(self, k: int, t: float, q: FloatArray, s: ControlStep) -> None:
@@ -73,6 +77,8 @@ class Trace:
         if s.reference is not None:
             self.reference[k] = s.reference
         self.waypoint_index[k] = s.waypoint_index
+        self.obstacles_considered[k] = s.obstacles_considered
+        self.obstacles_dropped[k] = s.obstacles_dropped
         self.solver_status.append(s.status)
         self.decided_kind.append(s.kind)
 
@@ -103,6 +109,8 @@ class Trace:
             probs=self.probs[sl], decided_mode=self.decided_mode[sl],
             model_gamma=self.model_gamma[sl], solve_ms=self.solve_ms[sl],
             predicted=self.predicted[sl], reference=self.reference[sl],
-            waypoint_index=self.waypoint_index[sl], solver_status=self.solver_status[:k_end],
+            waypoint_index=self.waypoint_index[sl],
+            obstacles_considered=self.obstacles_considered[sl],
+            obstacles_dropped=self.obstacles_dropped[sl], solver_status=self.solver_status[:k_end],
             decided_kind=self.decided_kind[:k_end],
         )  # fmt: skip
