@@ -1,0 +1,22 @@
+"""Shared fixtures: the benchmark scripts of ``benchmarks/`` as modules."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+#: The source repository's benchmark scripts (they import each other by name).
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture(scope="session")
+def benchmark_module() -> Iterator[Callable[[str], ModuleType]]:
+    """``benchmark_module("nmpc")`` imports ``benchmarks/nmpc.py`` (the directory is on the
+    import path for the session, as when a script runs)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.syspath_prepend(str(BENCHMARKS))
+        yield importlib.import_module
