@@ -40,6 +40,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
+from missions import sixty_second_mission
 
 from omnifault.config import Scenario, list_scenarios, load_scenario, scenario_from_dict
 from omnifault.sim import SimResult, Simulator
@@ -84,20 +86,26 @@ def expected_status(sc: Scenario) -> str:
     return "uncontrollable" if len(active) >= 2 else "completed"
 
 
-def fault_kind(res: SimResult) -> str | None:
+def held_or_free(has_fault: bool, detected: bool | None, kind: str | None) -> str | None:
     """Kind the detector ended with: ``free`` if it adopted the free-spinning model, ``held``
     for the locked / stuck / partial model of a detected fault, None if nothing was detected."""
-    if not res.faults:
+    if not has_fault:
         return None
-    if res.metrics["detection"].get("kind") == "free":
+    if kind == "free":
         return "free"
-    return "held" if res.metrics["detection"]["detected"] else None
+    return "held" if detected else None
+
+
+def fault_kind(res: SimResult) -> str | None:
+    """:func:`held_or_free` of a run."""
+    det = res.metrics.detection
+    return held_or_free(bool(res.faults), det.detected, det.kind)
 
 
 def row_of(label: str, plant: str, sc: Scenario, res: SimResult, wall_s: float,
            variant_name: str = "") -> dict[str, Any]:
     m = res.metrics
-    det = m["detection"]
+    det = m.detection
     true_wheel = sc.faults[0].wheel if sc.faults else None
     return {
         "mission": label,
@@ -105,33 +113,33 @@ def row_of(label: str, plant: str, sc: Scenario, res: SimResult, wall_s: float,
         "variant": variant_name,
         "controller": res.controller,
         "seed": res.seed,
-        "status": m["status"],
+        "status": m.status,
         "expected_status": expected_status(sc),
-        "ok": m["status"] == expected_status(sc) and m["collisions"] == 0,
-        "waypoints": f"{m['waypoints_reached']}/{m['waypoints_total']}",
-        "time_to_goal_s": m["time_to_goal_s"],
-        "tracking_rmse_m": m["tracking_rmse_m"],
+        "ok": m.status == expected_status(sc) and m.collisions == 0,
+        "waypoints": f"{m.waypoints_reached}/{m.waypoints_total}",
+        "time_to_goal_s": m.time_to_goal_s,
+        "tracking_rmse_m": m.tracking_rmse_m,
         "true_wheel": true_wheel,
-        "detected": det["detected"],
-        "detected_wheel": det["wheel"],
-        "isolation_correct": (det["detected"] and det["wheel"] == true_wheel)
+        "detected": det.detected,
+        "detected_wheel": det.wheel,
+        "isolation_correct": (bool(det.detected) and det.wheel == true_wheel)
         if true_wheel else None,
-        "delay_s": det["delay_s"],
-        "bound_s": det["bound_s"],
-        "false_alarms": det["false_alarms"],
+        "delay_s": det.delay_s,
+        "bound_s": det.bound_s,
+        "false_alarms": det.false_alarms,
         "fault_kind": fault_kind(res),
-        "min_clearance_m": m["min_clearance_m"],
-        "collisions": m["collisions"],
+        "min_clearance_m": m.min_clearance_m,
+        "collisions": m.collisions,
         "steps": len(res.t),
         "wall_time_s": wall_s,
-        "solver_failures": m["solver"]["failures"],
+        "solver_failures": m.solver.failures,
     }
 
 
 def run(label: str, plant: str, sc: Scenario, controller: str = CONTROLLER,
         variant_name: str = "", seed: int | None = None) -> dict[str, Any]:
     t0 = time.perf_counter()
-    res = _SIM.run(sc, controller=controller, seed=seed)
+    res = _SIM.run(sc, controller=controller, seed=seed, bound=True)
     return row_of(label, plant, sc, res, time.perf_counter() - t0, variant_name)
 
 
@@ -301,11 +309,15 @@ def _free_summary(rs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- 3. campaign
-def run_recording_kind(scenario: dict[str, Any], controller: str, seed: int) -> SimResult:
-    """Campaign run function: the simulator, plus the fault kind the detector ended with."""
-    res = _SIM.run(scenario, controller=controller, seed=seed)
-    res.metrics["final_fault_kind"] = fault_kind(res)
-    return res
+def final_fault_kinds(df: pd.DataFrame) -> dict[str, int]:
+    """How many rows ended with each :func:`held_or_free` kind (rows with nothing detected are
+    not counted)."""
+    counts: dict[str, int] = {}
+    for d, k in zip(df["detection_detected"], df["detection_kind"], strict=True):
+        kind = held_or_free(True, None if pd.isna(d) else bool(d), None if pd.isna(k) else str(k))
+        if kind is not None:
+            counts[kind] = counts.get(kind, 0) + 1
+    return counts
 
 
 def section_campaign(runs: int, seed: int, workers: int) -> dict[str, Any]:
@@ -329,14 +341,10 @@ def section_campaign(runs: int, seed: int, workers: int) -> dict[str, Any]:
             camp = campaign_from_dict(spec, f"campaign on the {plant} plant")
             t0 = time.perf_counter()
             res = run_campaign(camp, Path(tmp) / plant, workers=workers, progress=False,
-                               report=True, figures=False,
-                               run_fn=run_recording_kind if workers == 0 else None)
+                               report=True, figures=False)
             wall = time.perf_counter() - t0
             s = res.summary["per_controller"][CONTROLLER]
-            df = res.results
-            # recorded by run_recording_kind, i.e. only when the runs execute in this process
-            kinds = (df["final_fault_kind"].value_counts().to_dict()
-                     if "final_fault_kind" in df else None)
+            kinds = final_fault_kinds(res.results)
             out[plant] = {
                 "runs": runs,
                 "errors": s["errors"],
@@ -348,8 +356,7 @@ def section_campaign(runs: int, seed: int, workers: int) -> dict[str, Any]:
                 "false_alarms": s["false_alarms"],
                 "tracking_rmse_m": s["tracking_rmse_m"],
                 "wall_time_s": s["wall_time_s"],
-                "final_fault_kind": (None if kinds is None
-                                     else {str(k): int(v) for k, v in kinds.items()}),
+                "final_fault_kind": kinds,
                 "campaign_wall_s": wall,
                 "spec": spec,
             }
@@ -363,8 +370,7 @@ def section_campaign(runs: int, seed: int, workers: int) -> dict[str, Any]:
     for plant, c in out.items():
         d = c["detection"]
         sr = c["success"]
-        kinds = c["final_fault_kind"]
-        n_free = None if kinds is None else kinds.get("free", 0)
+        n_free = c["final_fault_kind"].get("free", 0)
         ci = sr["ci95"] or [float("nan")] * 2
         print(f"{plant:<10}{sr['k']:>3}/{sr['n']:<3}[{ci[0]:.2f},{ci[1]:.2f}]"
               f"{c['collisions']['k']:>10}{d['detected_k']:>6}/{d['detected_n']:<3}"
@@ -378,19 +384,8 @@ def section_campaign(runs: int, seed: int, workers: int) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- 4. wall time
-def timing_mission() -> Scenario:
-    """The paper's waypoints twice with wheel 3 locked at 10 s: 600 steps of 0.1 s on any plant
-    (the second lap is not finished by 60 s)."""
-    base = load_scenario("paper").model_dump(mode="json")
-    base["name"] = "paper-60s"
-    base["waypoints"] = base["waypoints"] * 2
-    base["duration"] = 60.0
-    base["faults"] = locked_at(3)
-    return scenario_from_dict(base, "60 s timing mission")
-
-
 def section_wall(repeats: int) -> dict[str, Any]:
-    base = timing_mission()
+    base = sixty_second_mission()
     plants = {
         "kinematic": variant(base, "kinematic"),
         "mujoco": variant(base, "mujoco"),

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 from pydantic import ValidationError
 
@@ -157,32 +158,32 @@ def test_locked_wheel_mission_completes_on_the_physics_plant(sim, wheel):
     assert sc.plant.type == "mujoco"
     res = sim.run(sc, controller="fault-aware")
     m = res.metrics
-    assert m["status"] == "completed"
-    assert m["waypoints_reached"] == 2
-    det = m["detection"]
-    assert det["detected"] and det["wheel"] == wheel
-    assert 0.0 <= det["delay_s"] <= 1.0
-    assert det["false_alarms"] == 0
-    assert m["collisions"] == 0 and m["min_clearance_m"] > 0.05
+    assert m.status == "completed"
+    assert m.waypoints_reached == 2
+    det = m.detection
+    assert det.detected and det.wheel == wheel
+    assert det.delay_s is not None and 0.0 <= det.delay_s <= 1.0
+    assert det.false_alarms == 0
+    assert m.collisions == 0 and m.min_clearance_m is not None and m.min_clearance_m > 0.05
     # the model the controller ended with: wheel locked, the others driven
     expected = np.ones(3)
     expected[wheel - 1] = 0.0
     np.testing.assert_array_equal(res.model_gamma[-1], expected)
-    assert m["detection"]["kind"] != "free"  # not reclassified as free
-    assert m["tracking_rmse_m"] < 0.06
+    assert det.kind != "free"  # not reclassified as free
+    assert m.tracking_rmse_m < 0.06
 
 
 @pytest.mark.parametrize("wheel", [1, 3])
 def test_free_spinning_wheel_isolated_adopted_and_mission_completed(sim, wheel):
     res = sim.run(short_mission(wheel, "free"), controller="fault-aware")
     m = res.metrics
-    det = m["detection"]
-    assert det["detected"] and det["wheel"] == wheel and det["false_alarms"] == 0
+    det = m.detection
+    assert det.detected and det.wheel == wheel and det.false_alarms == 0
     # a free wheel shows later than a locked one (it coasts), but within a few seconds
-    assert 0.0 < det["delay_s"] <= 3.0
-    assert det["kind"] == "free"
-    assert m["status"] == "completed" and m["waypoints_reached"] == 2
-    assert m["collisions"] == 0
+    assert det.delay_s is not None and 0.0 < det.delay_s <= 3.0
+    assert det.kind == "free"
+    assert m.status == "completed" and m.waypoints_reached == 2
+    assert m.collisions == 0
     assert np.all(res.model_gamma[-1][[i for i in range(3) if i != wheel - 1]] == 1.0)
     assert res.model_gamma[-1][wheel - 1] == 0.0
     # the physics wheel really did spin on its own (it is not the locked model)
@@ -193,6 +194,32 @@ def test_free_spinning_wheel_isolated_adopted_and_mission_completed(sim, wheel):
 def test_free_spinning_wheel_without_its_hypothesis_is_stopped_as_a_second_fault(sim):
     res = sim.run(short_mission(1, "free", {"watch_free_wheel": False}), controller="fault-aware")
     m = res.metrics
-    assert m["detection"]["wheel"] == 1
-    assert m["status"] == "uncontrollable"
-    assert m["waypoints_reached"] < 2
+    assert m.detection.wheel == 1
+    assert m.status == "uncontrollable"
+    assert m.waypoints_reached < 2
+
+
+# --------------------------------------------------------------------------- the benchmark
+def test_benchmark_rows_score_the_missions(sim, benchmark_module):
+    """``benchmarks/mujoco_missions.py``: a row per mission from the typed metrics, with the
+    information bound, and the kind the detector ended with."""
+    mm = benchmark_module("mujoco_missions")
+    base = scenario_from_dict(short_mission(2, "locked"))
+    kinematic = mm.variant(base, "kinematic", faults=mm.locked_at(2, 2.0))
+    assert kinematic.plant.type == "kinematic" and kinematic.faults[0].time == 2.0
+    rows = {plant: mm.run("short", plant, mm.variant(base, plant)) for plant in mm.PLANTS}
+    for plant, r in rows.items():
+        assert r["plant"] == plant and r["status"] == r["expected_status"] == "completed"
+        assert r["ok"] and r["waypoints"] == "2/2"
+        assert r["true_wheel"] == r["detected_wheel"] == 2 and r["isolation_correct"] is True
+        assert r["bound_s"] is not None and 0.0 < r["bound_s"] < 2.0
+        assert r["fault_kind"] == "held" and r["false_alarms"] == 0
+    assert mm.held_or_free(True, True, "free") == "free"
+    assert mm.held_or_free(True, False, None) is None
+    assert mm.held_or_free(False, None, None) is None
+    df = pd.DataFrame({"detection_detected": [True, True, False, None],
+                       "detection_kind": ["locked", "free", None, None]})
+    assert mm.final_fault_kinds(df) == {"held": 1, "free": 1}
+    sixty = benchmark_module("missions").sixty_second_mission()
+    assert sixty.duration == 60.0 and len(sixty.waypoints) == 10
+    assert [(f.wheel, f.time, f.kind.value) for f in sixty.faults] == [(3, 10.0, "locked")]
