@@ -1,4 +1,5 @@
-"""MuJoCo plant: model, steady state against the kinematics, faults in physics, determinism."""
+"""MuJoCo plant: model, pose against the kinematics, faults in physics, determinism (the
+validation study is ``benchmarks/mujoco_validation.py``, tested in test_mujoco_validation.py)."""
 
 from __future__ import annotations
 
@@ -14,16 +15,19 @@ from omnifault.model import (  # noqa: E402
     FaultSchedule,
     RobotParams,
     body_twist,
+    inverse_kinematics,
     step_exact,
 )
 from omnifault.sim.mujoco_plant import MujocoPlant, MujocoSettings  # noqa: E402
-from omnifault.sim.physics_validation import (  # noqa: E402
-    steady_state_row,
-    twist_command,
-    validate_mujoco,
-)
 
 P = RobotParams()
+
+
+def twist_command(params: RobotParams, xi) -> np.ndarray:
+    """Wheel speeds [rad/s] of the body twist ``xi = [vx, vy, w]``."""
+    return np.asarray(inverse_kinematics(params, 0.0, np.asarray(xi, dtype=float)), dtype=float)
+
+
 MIXED = twist_command(P, (-0.2, 0.3, -1.5))  # every wheel turns
 
 
@@ -72,18 +76,6 @@ def test_model_builds_headless_with_oriented_omni_contacts():
     # at rest on the floor, level
     assert abs(d.qpos[2] - P.wheel_radius) < 1e-3
     assert np.allclose(plant.pose, [0, 0, 0], atol=1e-9)
-
-
-@pytest.mark.parametrize(
-    "xi", [(0.5, 0.0, 0.0), (0.0, 0.4, 0.0), (0.0, 0.0, 2.0), (0.4, 0.0, 1.0), (-0.2, 0.3, -1.5)]
-)
-def test_steady_state_matches_kinematics(xi):
-    omega = twist_command(P, xi)
-    row = steady_state_row(P, "t", omega, MujocoSettings(), duration=1.5)
-    assert row["error_pct"] < 3.0
-    assert row["slip_pct"] < 1.5
-    assert np.allclose(row["twist_ss"], xi, atol=0.02)
-    assert 0.0 < row["settling_time_s"] < 0.6
 
 
 def test_pose_follows_exact_kinematics_four_wheels():
@@ -207,35 +199,3 @@ def test_settings_from_scenario_dict_and_bad_settings_refused():
         plant.step(np.array([1.0, np.nan, 0.0]), 0.0)
     with pytest.raises(ValueError, match="q0"):
         plant.reset(np.array([0.0, np.inf, 0.0]))
-
-
-def test_validation_report_passes_its_checks():
-    res = validate_mujoco(twists=[("fwd", (0.4, 0.1, 0.0)), ("arc", (0.3, 0.0, 1.0))],
-                          duration=1.5, timing=False)
-    s = res["summary"]
-    assert s["steady_state_passed"], s
-    assert s["faults_passed"], s["fault_checks"]
-    kinds = [r["fault"] for r in res["faults"]]
-    assert kinds == ["healthy", "locked", "free", "partial", "stuck"]
-    free = next(r for r in res["faults"] if r["fault"] == "free")
-    assert free["distance_from_locked_m"] > 0.05
-
-
-def test_cli_validate_mujoco(tmp_path):
-    import json
-
-    from typer.testing import CliRunner
-
-    from omnifault.cli import app
-
-    out = tmp_path / "v.json"
-    res = CliRunner().invoke(
-        app, ["validate-mujoco", "--no-timing", "--duration", "1.0", "--out", str(out)]
-    )
-    assert res.exit_code == 0, res.output
-    assert "slip %" in res.output and "fault checks PASSED" in res.output
-    data = json.loads(out.read_text())
-    assert len(data["steady_state"]) == 8 and data["summary"]["faults_passed"]
-    bad = CliRunner().invoke(app, ["validate-mujoco", "--cone", "round"])
-    assert bad.exit_code == 2
-    assert "cone" in bad.output and "Traceback" not in bad.output

@@ -29,8 +29,8 @@ Model
   so the anisotropy would not turn with the robot. Passive rollers would add about ten bodies,
   hinges and contacts per wheel and roller-gap bumps that are not the object of this study.
 
-  Measured with :func:`omnifault.sim.physics_validation.validate_mujoco` (defaults, 3 wheels;
-  ``omnifault validate-mujoco`` prints the current figures): steady-state **slip** (body twist
+  Measured with ``benchmarks/mujoco_validation.py`` (defaults, 3 wheels; ``omnifault
+  validate-mujoco`` runs it and prints the current figures): steady-state **slip** (body twist
   against ``body_twist`` of the measured joint speeds) 0.1-0.2 % for pure translations and
   rotations, 0.9-1.1 % when the base translates and turns at once (there the rolling-direction
   slip is about 1 % of the rollers' lateral sliding speed, a property of MuJoCo's soft elliptic
