@@ -1,5 +1,6 @@
-"""Fault detection and isolation benchmark: scripted wheel-speed trajectories, locked, stuck
-and partial faults (same as ``omnifault bench fdi``).
+"""Fault detection and isolation benchmark on scripted wheel-speed trajectories.
+
+Locked, stuck and partial faults; the same as ``omnifault bench fdi``.
 
 Every run is a mission of the package's :class:`omnifault.sim.Simulator` built in code: the
 kinematic plant with the true fault (acting from its onset, also inside a control period) and

@@ -1,5 +1,6 @@
-"""Wall time of a 60 s closed-loop mission and the loop's overhead (same as
-``omnifault bench mission``).
+"""Wall time of a 60 s closed-loop mission and the loop's overhead.
+
+The same as ``omnifault bench mission``.
 
 The mission (:func:`missions.sixty_second_mission`: 600 steps, detector + NMPC, no figures) is
 run by the package's :class:`omnifault.sim.Simulator` with the fault-aware controller, without

@@ -1,5 +1,6 @@
-"""Validate the MuJoCo plant against the kinematic model; print tables and write JSON (same as
-``omnifault validate-mujoco``).
+"""Validate the MuJoCo plant against the kinematic model; print tables and write JSON.
+
+The same as ``omnifault validate-mujoco``.
 
 :func:`validate_mujoco` drives the physics plant from rest with a set of constant wheel-speed
 commands and compares what the base does with :func:`omnifault.model.body_twist`:

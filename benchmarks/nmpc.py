@@ -1,5 +1,6 @@
-"""NMPC speed benchmark: the structured SQP against CasADi + Ipopt and do-mpc (same as
-``omnifault bench nmpc``).
+"""NMPC speed benchmark: the structured SQP against CasADi + Ipopt and do-mpc.
+
+The same as ``omnifault bench nmpc``.
 
 Standard problem (issue "NMPC in about a millisecond"): N = 30, dt = 0.1 s, wheel bounds
 +-20 rad/s, three circular obstacles on an L-shaped path, a closed loop of 300 steps in each of
