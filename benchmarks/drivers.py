@@ -19,7 +19,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from omnifault.control import NMPC, NMPCSettings, StepInfo
+from omnifault.control import NMPC, NMPCSettings, StepInfo, is_degraded, tracking_weights
+from omnifault.control.ipopt_backend import IpoptBackend
 from omnifault.control.reference import shape_around_obstacles
 from omnifault.model import Obstacle, RobotParams, step_exact
 
@@ -35,34 +36,21 @@ ALTERNATIVES = ("sqpmethod-qrqp", "sqpmethod-osqp", "sqpmethod-qpoases")
 def heading_weights(
     settings: NMPCSettings, gamma: ArrayLike, offset: ArrayLike | None = None
 ) -> tuple[FloatArray, FloatArray]:
-    """Stage and terminal tracking weights ``(3,), (3,)``: the heading weights are scaled by
-    ``fault_heading_scale`` while a wheel is degraded (the NMPC's policy)."""
-    sw = np.array(settings.state_weight, dtype=float)
-    tw = np.array(settings.terminal_weight, dtype=float)
-    degraded = bool(np.any(np.asarray(gamma) < 1.0))
-    if offset is not None:
-        degraded = degraded or bool(np.any(np.asarray(offset) != 0.0))
-    if degraded:
-        sw[2] *= settings.fault_heading_scale
-        tw[2] *= settings.fault_heading_scale
-    return sw, tw
+    """Stage and terminal tracking weights ``(3,), (3,)`` under the fault model ``gamma, offset``
+    (the package's policy, :func:`omnifault.control.tracking_weights`)."""
+    w = tracking_weights(settings, is_degraded(gamma, offset))
+    return w[0].copy(), w[-1].copy()
 
 
 def nmpc_on_sqpmethod(
     params: RobotParams, settings: NMPCSettings, footprint_radius: float, qpsol: str
 ) -> NMPC:
-    """The NMPC's NLP solved by CasADi ``sqpmethod`` with the QP solver ``qpsol``.
+    """The NMPC's NLP solved by CasADi ``sqpmethod`` with the QP solver ``qpsol``."""
 
-    The NMPC has no declared way yet to be built on another back-end: its back-end is replaced
-    after construction (the only place the benchmark reaches into ``omnifault.control``).
-    """
-    from omnifault.control.backends import IpoptBackend
+    def factory(fns: Any, s: NMPCSettings) -> IpoptBackend:
+        return IpoptBackend(fns, s, plugin="sqpmethod", qpsol=qpsol)
 
-    s = settings.model_copy(deep=True)
-    s.solver.method = "ipopt"
-    mpc = NMPC(params, s, footprint_radius)
-    mpc.backend = IpoptBackend(mpc.functions, mpc.settings, plugin="sqpmethod", qpsol=qpsol)
-    return mpc
+    return NMPC(params, settings, footprint_radius, backend_factory=factory)
 
 
 def make_planner(

@@ -67,7 +67,7 @@ def variant(
     if plant == "mujoco":
         data["plant"] = {"type": "mujoco", "mujoco": dict(mujoco or {})}
     elif plant == "kinematic":
-        data["plant"] = {**data["plant"], "type": "kinematic", "mujoco": {}}
+        data["plant"] = {**data["plant"], "type": "kinematic", "mujoco": None}
     if faults is not None:
         data["faults"] = faults
     if estimator:

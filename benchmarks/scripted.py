@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from omnifault.estimation import FaultDetector
 from omnifault.model import RobotParams, inverse_kinematics
-from omnifault.sim import ControlStep, Mission, make_detector
+from omnifault.sim import DONE, ControlStep, Mission, make_detector
 
 FloatArray = NDArray[np.float64]
 
@@ -187,7 +187,7 @@ class ScriptedController:
             out = det.output()
         u = self._u[k] if plan else self._zeros
         return ControlStep(
-            u=u, status="scripted" if plan else "done", solve_ms=0.0,
+            u=u, status="scripted" if plan else DONE, solve_ms=0.0,
             x_hat=np.asarray(out.x_hat, dtype=float), gamma=out.gamma_hat,
             probabilities=out.probabilities,
             decided_mode=-1 if out.status == "uncontrollable" else out.decided_mode,

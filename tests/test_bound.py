@@ -4,27 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _drive import simulate
 
 from omnifault.estimation import EKF, DetectorSettings, FaultDetector, divergence_curves
-from omnifault.model import Fault, FaultSchedule, RobotParams, mode_gamma
-from omnifault.sim import KinematicPlant, PoseSensor
+from omnifault.model import Fault, RobotParams, mode_gamma
 
 P3 = RobotParams()
 DT = 0.1
 W = np.array([1.2, -2.0, 0.8])  # a straight line; modest speeds so that several samples count
-
-
-def simulate(params, omega, dt, fault, rng, pose_std, wheel_std):
-    """True poses ``(K+1, 3)`` and measurements ``(K+1, 3)`` under the commands ``(K, n)``
-    (the simulator's plant and sensor, the fault acting from its onset)."""
-    plant = KinematicPlant(params, FaultSchedule([fault], params.n_wheels), dt, rng,
-                           wheel_std=wheel_std)
-    sensor = PoseSensor(pose_std, rng)
-    q = [np.zeros(3)]
-    plant.reset(q[0])
-    for k in range(omega.shape[0]):
-        q.append(plant.step(omega[k], k * dt))
-    return np.array(q), np.array([sensor.measure(x) for x in q])
 
 
 def _record(fault: Fault, K: int, seed: int = 0) -> FaultDetector:

@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 import pytest
+from _drive import figure_eight, simulate
 from numpy.typing import ArrayLike, NDArray
 
 from omnifault.estimation import DetectorSettings, FaultDetector, divergence_curves
-from omnifault.estimation.benchmark import _figure_eight, simulate
 from omnifault.estimation.history import BoundHistory, HistoryView
 from omnifault.model import (
     Fault,
@@ -150,7 +150,7 @@ def _record(
 ) -> FaultDetector:
     """A detector run on the figure-eight with the fault; every ``drop_every``-th pose lost."""
     t = np.arange(K, dtype=float) * DT
-    omega = _figure_eight().commands(params, t) if params is P3 else np.tile(
+    omega = figure_eight(params, t) if params is P3 else np.tile(
         [3.0, -2.0, 2.5, -3.5], (K, 1))
     _, z = simulate(params, omega, DT, fault, np.random.default_rng(seed), np.full(3, 0.01), 0.05)
     det = FaultDetector(params, DT, DetectorSettings())
@@ -233,7 +233,7 @@ def test_history_grows_past_its_capacity_and_keeps_every_step():
 
 def test_recorded_pose_is_the_decided_pose_before_each_step():
     K = 80
-    omega = _figure_eight().commands(P3, np.arange(K, dtype=float) * DT)
+    omega = figure_eight(P3, np.arange(K, dtype=float) * DT)
     fault = Fault(wheel=3, time=3.0)
     _, z = simulate(P3, omega, DT, fault, np.random.default_rng(9), np.full(3, 0.01), 0.05)
     det = FaultDetector(P3, DT)

@@ -2,6 +2,8 @@
 
 from omnifault.sim.controllers import (
     CONTROLLERS,
+    DONE,
+    UNCONTROLLABLE,
     Controller,
     ControlStep,
     NMPCController,
@@ -23,6 +25,8 @@ from omnifault.sim.trace import Trace
 
 __all__ = [
     "CONTROLLERS",
+    "DONE",
+    "UNCONTROLLABLE",
     "ControlStep",
     "Controller",
     "DetectionMetrics",
