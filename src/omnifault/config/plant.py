@@ -8,7 +8,8 @@ built.
 
 from __future__ import annotations
 
-from typing import Literal
+import math
+from typing import Literal, NamedTuple
 
 import pydantic
 from pydantic import Field
@@ -19,6 +20,24 @@ _Pos = pydantic.PositiveFloat
 _NonNeg = pydantic.NonNegativeFloat
 
 
+class RollerGeometry(NamedTuple):
+    """Dimensions of the passive rollers of one wheel [m, rad] (see :meth:`MujocoSettings.rollers`).
+
+    Each roller is an ellipsoid of revolution about its hinge: ``radius`` across it,
+    ``half_length`` along it, its centre ``axis_radius`` from the wheel axle (so that it reaches
+    the wheel radius), ``row_offset`` along the axle from the wheel's mid-plane (``+-`` for the
+    two rows, 0 for one row); ``half_span`` is the angle about the axle from a roller's centre
+    to its tip, ``pitch`` the angle between neighbours of one row.
+    """
+
+    radius: float
+    half_length: float
+    axis_radius: float
+    row_offset: float
+    half_span: float
+    pitch: float
+
+
 class MujocoSettings(pydantic.BaseModel):
     """Physical and numerical settings of :class:`MujocoPlant` (all defaulted, SI units).
 
@@ -27,9 +46,16 @@ class MujocoSettings(pydantic.BaseModel):
 
     Parameters
     ----------
+    wheel_model : "capsule" or "rollers"
+        How an omni wheel meets the floor (module notes of :mod:`omnifault.sim.mujoco_plant`):
+        ``capsule`` (default), one capsule with an anisotropic contact pair (low friction along
+        the axle stands in for the rollers); ``rollers``, explicit passive rollers on hinges
+        with isotropic friction. The ``roller_*`` settings apply to ``rollers`` only (changing
+        one with ``capsule`` is refused).
     timestep : float
         Physics step [s] requested; the plant uses ``dt / round(dt / timestep)`` so that an
-        integer number of physics steps spans each control period.
+        integer number of physics steps spans each control period. The 2.5 ms default serves
+        both wheel models (the rollers give the same figures at 1 ms; module notes).
     chassis_mass : float
         Chassis mass [kg] (wheels excluded).
     chassis_inertia : list of 3 float or None
@@ -78,6 +104,39 @@ class MujocoSettings(pydantic.BaseModel):
         on the joint angle); ``None`` for the stiffest MuJoCo allows, twice the physics step.
     gravity : float
         Gravitational acceleration [m/s^2].
+    roller_count : int
+        Rollers per wheel, 6-24, all rows together (even for two rows). The default 10 in two
+        rows of 5 is a common double-row omni wheel.
+    roller_rows : 1 or 2
+        Rows of rollers. Two rows are staggered by half a pitch, so a roller of one row covers
+        the gap between two of the other; their centres are ``+-roller_radius`` off the wheel's
+        mid-plane along the axle. One row leaves gaps (its rollers may not overlap).
+    roller_radius_ratio : float
+        Roller radius across its hinge over the wheel radius, in [0.05, 0.4] (default 0.24:
+        24 mm rollers on a 100 mm wheel). The roller's half length along its hinge is
+        ``sqrt(roller_radius * r)``, which makes its profile's curvature at the contact that of
+        the wheel circle; neighbours in a row must not overlap, which bounds the ratio from
+        above for a given count.
+    roller_mass : float
+        Mass of each roller [kg] (default 10 g), in (0, 0.1]; the wheel hub weighs
+        ``wheel_mass - roller_count * roller_mass`` (must stay >= 20 % of ``wheel_mass``), so
+        a wheel weighs the same in both models.
+    roller_inertia : list of 2 float or None
+        Roller inertia ``[I_hinge, I_across]`` [kg m^2] about its centre; ``None`` for a
+        uniform ellipsoid of the roller's dimensions (5.8e-7 and 1.5e-6 kg m^2 by default).
+    roller_damping : float
+        Viscous damping of each roller hinge [N m s/rad], in [0, 1e-2].
+    roller_frictionloss : float
+        Dry (Coulomb) friction torque of each roller hinge [N m], in [0, 0.05]: a roller starts
+        to turn when the floor pushes along the axle with more than
+        ``roller_frictionloss / roller_radius``.
+    roller_friction : float
+        Isotropic Coulomb coefficient of the roller-floor contacts, in (0, 3].
+    roller_shape : "ellipsoid" or "capsule"
+        Collider of a roller: an ellipsoid of the dimensions above (default), or, for
+        comparison, a capsule of radius ``roller_radius`` whose segment ends lie on the circle
+        of radius ``r - roller_radius`` at ``+-pi / (2 roller_count)`` about the axle (the
+        capsule that keeps the axle height closest to constant; see the module notes).
     """
 
     model_config = pydantic.ConfigDict(
@@ -105,6 +164,16 @@ class MujocoSettings(pydantic.BaseModel):
     solimp: tuple[float, float, _Pos, float, _Pos] = (0.9, 0.95, 0.001, 0.5, 2.0)
     brake_timeconst: _Pos | None = None
     gravity: _Pos = 9.81
+    wheel_model: Literal["capsule", "rollers"] = "capsule"
+    roller_count: int = Field(10, ge=6, le=24)
+    roller_rows: Literal[1, 2] = 2
+    roller_radius_ratio: float = Field(0.24, ge=0.05, le=0.4)
+    roller_mass: float = Field(0.01, gt=0.0, le=0.1)
+    roller_inertia: tuple[_Pos, _Pos] | None = None
+    roller_damping: float = Field(2e-5, ge=0.0, le=1e-2)
+    roller_frictionloss: float = Field(1e-3, ge=0.0, le=0.05)
+    roller_friction: float = Field(1.0, gt=0.0, le=3.0)
+    roller_shape: Literal["ellipsoid", "capsule"] = "ellipsoid"
 
     @pydantic.field_validator("timestep")
     @classmethod
@@ -135,6 +204,69 @@ class MujocoSettings(pydantic.BaseModel):
                 "rollers must slide more easily than the wheel rolls"
             )
         return v
+
+    @pydantic.field_validator("roller_inertia", mode="before")
+    @classmethod
+    def _inertia_from_list(cls, v: object) -> object:
+        # a YAML or JSON list; the strict tuple type refuses lists
+        return tuple(v) if isinstance(v, list) else v
+
+    @pydantic.model_validator(mode="after")
+    def _rollers_fit(self) -> MujocoSettings:
+        if self.wheel_model != "rollers":
+            changed = [
+                k for k in _ROLLER_FIELDS
+                if getattr(self, k) != type(self).model_fields[k].default
+            ]
+            if changed:
+                raise ValueError(
+                    f"{', '.join(changed)} only apply to wheel_model 'rollers' (wheel_model is "
+                    f"{self.wheel_model!r})"
+                )
+            return self
+        n, rows = self.roller_count, self.roller_rows
+        if rows == 2 and n % 2:
+            raise ValueError(f"roller_count must be even for two rows of rollers, got {n}")
+        g = self.rollers(1.0)
+        if g.half_span > 0.5 * g.pitch:
+            raise ValueError(
+                f"roller_radius_ratio {self.roller_radius_ratio} is too large for "
+                f"{n // rows} rollers per row: neighbours would overlap (each spans "
+                f"{math.degrees(2 * g.half_span):.1f} deg of a {math.degrees(g.pitch):.1f} deg "
+                "pitch); use fewer rollers or a smaller ratio"
+            )
+        if self.wheel_mass - n * self.roller_mass < 0.2 * self.wheel_mass:
+            raise ValueError(
+                f"roller_mass ({self.roller_mass} kg) x roller_count ({n}) leaves under 20 % of "
+                f"wheel_mass ({self.wheel_mass} kg) for the hub"
+            )
+        return self
+
+    def rollers(self, wheel_radius: float) -> RollerGeometry:
+        """Roller dimensions for a wheel of radius ``wheel_radius`` [m] (``wheel_model: rollers``).
+
+        The roller reaches the wheel circle (``axis_radius + radius = wheel_radius``) and its
+        half length ``sqrt(radius * wheel_radius)`` gives its profile, at the contact, the
+        curvature of that circle, so the axle height changes only to fourth order in the angle
+        while the wheel turns over one roller (0.17 mm lower at the hand-over between the rows
+        with the defaults on a 50 mm wheel).
+        """
+        r = float(wheel_radius)
+        rho = self.roller_radius_ratio * r
+        d = r - rho
+        a = math.sqrt(rho * r)
+        per_row = self.roller_count // self.roller_rows
+        return RollerGeometry(
+            radius=rho,
+            half_length=a,
+            axis_radius=d,
+            row_offset=rho if self.roller_rows == 2 else 0.0,
+            half_span=math.atan2(a, d),
+            pitch=2.0 * math.pi / per_row,
+        )
+
+
+_ROLLER_FIELDS = tuple(k for k in MujocoSettings.model_fields if k.startswith("roller_"))
 
 
 class MismatchConfig(Strict):
