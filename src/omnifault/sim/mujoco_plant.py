@@ -26,8 +26,8 @@ Model
   thus imposed along the rolling direction while the wheel slides almost freely along its axle,
   with two (nearly coincident) contacts per wheel and no roller bodies. Sphere, cylinder,
   ellipsoid and box wheels were rejected: their plane contacts get a world-fixed tangent frame,
-  so the anisotropy would not turn with the robot. Passive rollers would add about ten bodies,
-  hinges and contacts per wheel and roller-gap bumps that are not the object of this study.
+  so the anisotropy would not turn with the robot. This is the default model
+  (``wheel_model: capsule``); explicit rollers are the other (below).
 
   Measured with :func:`omnifault.sim.physics_validation.validate_mujoco` (defaults, 3 wheels;
   ``omnifault validate-mujoco`` prints the current figures): steady-state **slip** (body twist
@@ -49,6 +49,100 @@ Model
   slipped up to 45 mm/s (74 % overshoot at 0.05 m/s); a stiffer contact (``solref`` 0.004 s)
   damps that transient too but raises the turning slip to 1.8 %.
 
+Passive rollers (``wheel_model: rollers``)
+------------------------------------------
+An off-model check of the detector and controller (they were tuned on the kinematics): the
+wheel's lateral freedom comes from rollers that turn, not from a friction coefficient.
+
+* **Geometry** (:meth:`MujocoSettings.rollers`): each wheel body is a hub on the same driven
+  hinge, carrying ``roller_count`` roller bodies (default 10, two rows of 5 staggered by half a
+  pitch, 36 deg, so that a roller of one row spans the gap of the other). Roller ``k`` sits at
+  angle ``2 pi k / N`` about the axle, ``r - rho`` from it and ``+-rho`` along it (alternating
+  rows), on a **hinge tangent to the wheel circle** (perpendicular to the axle and to the
+  radius), with viscous damping ``roller_damping`` and dry friction ``roller_frictionloss``.
+  Its collider is an **ellipsoid** of revolution about the hinge, radius ``rho =
+  roller_radius_ratio * r`` (12 mm) across and half length ``sqrt(rho r)`` (24.5 mm) along:
+  its crest reaches the wheel radius and its profile has the curvature of the wheel circle
+  there, so the axle height varies only to fourth order in the angle (0.17 mm lower at the
+  hand-over between the rows). Neighbours of a row may not overlap (checked); the two rows,
+  ``2 rho`` apart, overlap in angle. Masses: 10 g rollers with the inertia of a uniform
+  ellipsoid (5.8e-7 / 1.5e-6 kg m^2), the hub ``wheel_mass - N m_roller``, so a wheel weighs
+  what the capsule wheel weighs.
+* **Contacts**: one explicit ``<pair>`` per roller and the floor, ``condim=3``, elliptic cone,
+  **isotropic** friction ``roller_friction`` (1.0), the capsule's ``solref``/``solimp``. The
+  plane-ellipsoid collider is MuJoCo's smooth convex one (one contact); rollers away from the
+  floor are culled by their bounding sphere, so 1-2 contacts per wheel are solved.
+* **Friction of the rollers**: 1e-3 N m dry friction per hinge: a roller starts to turn when
+  the floor pushes 0.08 N along the axle, 0.7 % of the static wheel load (the capsule's
+  ``friction_lateral`` is 1 %), plus 2e-5 N m s/rad of viscous damping.
+* **Why ellipsoids**: the best capsule roller (segment ends on the circle of radius ``r -
+  rho`` at ``+-pi / 2N``; ``roller_shape: capsule``) dips 0.47 mm mid-roller and at the
+  hand-over, spheres would dip 1.9 mm; measured with capsule rollers: 0.24 mm peak-to-peak
+  chassis height at 0.5 m/s (ellipsoids 0.13 mm, the capsule wheel 0.08 mm), 0.7 % slip in
+  pure translation (0.5 %), 15 % twist ripple (7 %), and a dead (``free``) wheel that sits in
+  a dip instead of being dragged round (-0.02 rad/s against -1.9), failing the free-wheel
+  checks. One row of 6 rollers with gaps: 0.78 mm height ripple and 24 % twist ripple.
+* **Physics step**: the 2.5 ms default serves both models. Rollers at 1 ms give the same
+  slip, error and fault figures (to 0.01 point; ripple 6.8 % against 7.2 %), 5 ms too (ripple
+  7.7 %); full-speed command reversals with stiff servos (``kv`` 5-20 N m s/rad), 2 g rollers,
+  1e-8 kg m^2 roller inertia and steps up to 10 ms ran without a MuJoCo warning. The rollers
+  model has ``6 + n (1 + N)`` dofs (39 for 3 wheels) and uses MuJoCo's sparse constraint
+  Jacobian (30-40 % faster here than the dense one MuJoCo picks below 60 dofs). Cost per
+  0.1 s control period (``time_plants``, median of 5 interleaved repeats of 300 steps, 2
+  shared cores at load 2.5): **capsule 0.64 ms, rollers 1.23 ms** (x1.9); 0.98 ms without
+  the hinge friction and damping (the dry friction adds 30 constraint rows), 0.87 ms at a
+  5 ms step.
+
+Measured with ``python benchmarks/mujoco_rollers.py`` (:func:`validate_mujoco` on both models:
+defaults, 3 wheels, 2 s from rest sampled at 0.01 s, steady state over the last 0.5 s; slip,
+error, overshoot and ripple -- the largest twist deviation from its mean over that window --
+in %, settling into 2 % in s)::
+
+                                capsule              |             rollers
+  command             slip   err settle  over ripple |   slip   err settle  over ripple
+  forward 0.5 m/s     0.11  0.46   0.09   1.3   0.26 |   0.48  1.09   0.09   0.4   0.40
+  sideways 0.5 m/s    0.14  0.47   0.13   0.3   0.00 |   0.50  1.18   0.12   0.4   0.48
+  diagonal            0.13  0.47   0.12   0.6   0.26 |   0.50  1.19   0.12   0.8   0.61
+  slow 0.05 m/s       0.18  1.94   0.08   9.0   0.00 |   0.80  3.43   1.74   6.3   2.05
+  spin 2 rad/s        0.18  0.38   0.06   4.2   0.00 |   0.48  0.92   2.00   2.2   7.15
+  arc                 0.89  2.01   0.09   0.7   0.00 |   1.43  2.55   2.00   3.6   3.81
+  mixed               1.14  2.56   0.10   0.5   0.00 |   2.31  2.65   2.00   3.5   4.00
+  fast (90 % limit)   0.10  0.40   0.20   0.2   0.15 |   0.42  0.93   0.20   0.3   0.34
+
+  faults on wheel 3 under 'mixed': error % against the fault's model (``free`` against the
+  locked one), wheel joint speed [rad/s], rim speed [m/s], distance from the locked run [m]
+
+                             capsule            |            rollers
+  fault   model      err   wheel     rim   lock |    err   wheel     rim   lock
+  healthy healthy   2.56 -12.479 -0.6253  0.285 |   2.65 -12.448 -0.6233  0.294
+  locked  locked    0.82  -0.000 -0.0007  0.000 |   3.59  -0.000 -0.0053  0.000
+  free    locked   79.31  -4.351 -0.2189  0.129 |  36.07  -1.870 -0.0969  0.068
+  partial partial   1.57  -6.254 -0.3138  0.216 |   3.03  -6.229 -0.3108  0.215
+  stuck   stuck     0.60   4.975  0.2483  0.250 |   1.42   4.955  0.2463  0.250
+
+What the rollers change, and why:
+
+* **Translation slip 0.5 %** (capsule 0.1-0.2 %): the soft contact rolls at mid-penetration,
+  ``r - depth / 2``, and one roller carries a wheel's load (0.43-0.47 mm deep) where the
+  capsule's two contacts share it (0.19 mm): 0.45 % against 0.19 % shorter rolling radius. It
+  scales with the contact's ``solref`` time constant (rollers 0.2 % at 0.01 s, 0.9 % at 0.04 s;
+  capsule 0.02 % and 0.4 %).
+* **Twist ripple when turning** (7 % spinning, 4 % in the arcs): the contact alternates
+  between the rows, ``+-rho`` along the axle, so the wheel's lever arm about the centre is
+  ``L +- 12 mm`` (6 %); real double-row wheels do this. It is why the turning rows never stay
+  within the 2 % settling band (``settle`` 2.00 s = the end of the run) and why their slip
+  against the nominal kinematics is 1.4-2.3 %.
+* **Servo droop at low speed**: the rollers' dry friction is a constant load, 2.7 % droop at
+  0.05 m/s, which takes that row's error to 3.4 %, above the validation's 3 % tolerance (2.8 %
+  without hinge friction and damping). The fault checks pass.
+* **Faults**: the locked wheel's rollers keep turning (its lateral freedom is intact), but the
+  braked wheel stands on one roller of one row, 12 mm off the mid-plane, for good: its contact
+  is at ``L +- 12 mm`` where the locked model puts it at ``L``, so the rim speed at ``L`` reads
+  5 mm/s and the twist is 3.6 % off the locked model (capsule 0.8 %), by an amount that
+  depends on the row the wheel stopped on. A free wheel is dragged round at 1.9 rad/s (4.4
+  with the capsule): with two driven wheels one direction of the base is set by drag and
+  inertia, and the rollers change both.
+
 Faults (:class:`omnifault.model.Fault`)
 ---------------------------------------
 * ``locked``: the motor is off and the joint is held at its angle at the onset by an equality
@@ -63,6 +157,9 @@ Faults (:class:`omnifault.model.Fault`)
 * ``partial`` with ``gamma``: the drive keeps a fraction ``gamma`` of its speed gain (reference
   ``gamma * omega_cmd``), of its servo gain ``kv`` and of its torque limit.
 * ``stuck`` with ``value``: the drive runs at ``value`` [rad/s] whatever is commanded.
+
+With rollers every fault acts on the wheel (hub) joint alone, as above; the rollers of a
+failed wheel stay free on their hinges.
 """
 
 from __future__ import annotations
@@ -103,28 +200,20 @@ def build_mjcf(params: RobotParams, settings: MujocoSettings, timestep: float) -
         inertia = (ixx, ixx, 0.5 * m * R**2)
     else:
         inertia = s.chassis_inertia
-    mw, hw = s.wheel_mass, s.wheel_half_width
-    w_axle = 0.5 * mw * r**2
-    w_perp = 0.25 * mw * r**2 + mw * (2 * hw) ** 2 / 12.0
-    friction = (s.friction_lateral, s.friction_rolling, 0.005, 0.0001, 0.0001)
     brake = s.brake_timeconst if s.brake_timeconst is not None else 2.0 * timestep
+    wheel = _capsule_wheel if s.wheel_model == "capsule" else _roller_wheel
+    # with rollers the tree has 30-40 dofs, each roller touching only its wheel: the sparse
+    # constraint Jacobian solves about 30 % faster than the dense one MuJoCo picks below 60
+    jacobian = ' jacobian="sparse"' if s.wheel_model == "rollers" else ""
     wheels, pairs, acts, eqs = [], [], [], []
     for i, th in enumerate(params.wheel_angles):
         c, sn = math.cos(th), math.sin(th)
+        inner, wheel_pairs = wheel(i, r, s)
         wheels.append(
             f'<body name="wheel{i}" pos="{_vec([L * c, L * sn, 0.0])}" '
-            f'zaxis="{_vec([-c, -sn, 0.0])}">'
-            f'<inertial pos="0 0 0" mass="{_f(mw)}" '
-            f'diaginertia="{_vec([w_perp, w_perp, w_axle])}"/>'
-            f'<joint name="wheel{i}" type="hinge" axis="0 0 1" damping="{_f(s.wheel_damping)}" '
-            f'armature="{_f(s.wheel_armature)}"/>'
-            f'<geom name="wheel{i}" type="capsule" size="{_vec([r, hw])}" contype="0" '
-            f'conaffinity="0" rgba="0.15 0.15 0.15 1"/></body>'
+            f'zaxis="{_vec([-c, -sn, 0.0])}">' + inner + "</body>"
         )
-        pairs.append(
-            f'<pair geom1="floor" geom2="wheel{i}" condim="3" friction="{_vec(friction)}" '
-            f'solref="{_vec(s.solref)}" solimp="{_vec(s.solimp)}"/>'
-        )
+        pairs += wheel_pairs
         acts.append(
             f'<velocity name="wheel{i}" joint="wheel{i}" kv="{_f(s.kv)}" forcelimited="true" '
             f'forcerange="{_vec([-s.torque_limit, s.torque_limit])}"/>'
@@ -137,7 +226,7 @@ def build_mjcf(params: RobotParams, settings: MujocoSettings, timestep: float) -
         '<mujoco model="omni_base">'
         f'<option timestep="{_f(timestep)}" integrator="implicitfast" cone="{s.cone}" '
         f'solver="{s.solver}" iterations="{s.iterations}" tolerance="{_f(s.tolerance)}" '
-        f'noslip_iterations="{s.noslip_iterations}" gravity="0 0 {_f(-s.gravity)}"/>'
+        f'noslip_iterations="{s.noslip_iterations}" gravity="0 0 {_f(-s.gravity)}"{jacobian}/>'
         "<worldbody>"
         '<geom name="floor" type="plane" size="0 0 1" contype="0" conaffinity="0"/>'
         f'<body name="chassis" pos="0 0 {_f(r)}"><freejoint name="chassis"/>'
@@ -151,6 +240,89 @@ def build_mjcf(params: RobotParams, settings: MujocoSettings, timestep: float) -
         + "<actuator>" + "".join(acts) + "</actuator>"
         + "</mujoco>"
     )
+
+
+def _wheel_joint(i: int, s: MujocoSettings) -> str:
+    return (
+        f'<joint name="wheel{i}" type="hinge" axis="0 0 1" damping="{_f(s.wheel_damping)}" '
+        f'armature="{_f(s.wheel_armature)}"/>'
+    )
+
+
+def _capsule_wheel(i: int, r: float, s: MujocoSettings) -> tuple[str, list[str]]:
+    """Body contents (wheel frame: z = axle) and floor pair of capsule wheel ``i``."""
+    mw, hw = s.wheel_mass, s.wheel_half_width
+    w_axle = 0.5 * mw * r**2
+    w_perp = 0.25 * mw * r**2 + mw * (2 * hw) ** 2 / 12.0
+    friction = (s.friction_lateral, s.friction_rolling, 0.005, 0.0001, 0.0001)
+    inner = (
+        f'<inertial pos="0 0 0" mass="{_f(mw)}" '
+        f'diaginertia="{_vec([w_perp, w_perp, w_axle])}"/>'
+        + _wheel_joint(i, s)
+        + f'<geom name="wheel{i}" type="capsule" size="{_vec([r, hw])}" contype="0" '
+        f'conaffinity="0" rgba="0.15 0.15 0.15 1"/>'
+    )
+    pair = (
+        f'<pair geom1="floor" geom2="wheel{i}" condim="3" friction="{_vec(friction)}" '
+        f'solref="{_vec(s.solref)}" solimp="{_vec(s.solimp)}"/>'
+    )
+    return inner, [pair]
+
+
+def _roller_wheel(i: int, r: float, s: MujocoSettings) -> tuple[str, list[str]]:
+    """Body contents (wheel frame: z = axle) and floor pairs of roller wheel ``i``: a hub and
+    ``roller_count`` rollers on hinges tangent to the wheel circle."""
+    g = s.rollers(r)
+    rho, a, d, z = g.radius, g.half_length, g.axis_radius, g.row_offset
+    n = s.roller_count
+    mr = s.roller_mass
+    if s.roller_shape == "ellipsoid":
+        shape = f'type="ellipsoid" size="{_vec([rho, rho, a])}"'
+        inertia = (0.4 * mr * rho**2, 0.2 * mr * (rho**2 + a**2))  # uniform, (rho, rho, a)
+    else:
+        # segment ends on the circle of radius r - rho at +-beta about the axle: the axle
+        # height dips by (r - rho)(1 - cos beta) both mid-roller and at the hand-over (pi / n)
+        beta = 0.5 * math.pi / n
+        h = (r - rho) * math.sin(beta)
+        d = (r - rho) * math.cos(beta)
+        shape = f'type="capsule" size="{_vec([rho, h])}"'
+        # uniform solid cylinder of radius rho and length 2 (h + rho)
+        length = 2.0 * (h + rho)
+        inertia = (0.5 * mr * rho**2, mr * (3.0 * rho**2 + length**2) / 12.0)
+    i_hinge, i_across = s.roller_inertia if s.roller_inertia is not None else inertia
+    mh = s.wheel_mass - n * mr
+    # hub: a uniform disc out to the roller hinges, as wide as the rows are apart
+    h_axle = 0.5 * mh * d**2
+    h_perp = 0.25 * mh * d**2 + mh * (2 * z) ** 2 / 12.0
+    friction = (s.roller_friction, s.roller_friction, 0.005, 0.0001, 0.0001)
+    rollers, pairs = [], []
+    for k in range(n):
+        psi = 2.0 * math.pi * k / n
+        zk = z if k % 2 == 0 else -z  # two rows staggered by half a pitch (z = 0: one row)
+        name = f"roller{i}_{k}"
+        rollers.append(
+            f'<body name="{name}" pos="{_vec([d * math.cos(psi), d * math.sin(psi), zk])}" '
+            f'zaxis="{_vec([-math.sin(psi), math.cos(psi), 0.0])}">'
+            f'<inertial pos="0 0 0" mass="{_f(mr)}" '
+            f'diaginertia="{_vec([i_across, i_across, i_hinge])}"/>'
+            f'<joint name="{name}" type="hinge" axis="0 0 1" damping="{_f(s.roller_damping)}" '
+            f'frictionloss="{_f(s.roller_frictionloss)}"/>'
+            f'<geom name="{name}" {shape} contype="0" conaffinity="0" '
+            'rgba="0.1 0.1 0.1 1"/></body>'
+        )
+        pairs.append(
+            f'<pair geom1="floor" geom2="{name}" condim="3" friction="{_vec(friction)}" '
+            f'solref="{_vec(s.solref)}" solimp="{_vec(s.solimp)}"/>'
+        )
+    inner = (
+        f'<inertial pos="0 0 0" mass="{_f(mh)}" '
+        f'diaginertia="{_vec([h_perp, h_perp, h_axle])}"/>'
+        + _wheel_joint(i, s)
+        + f'<geom name="wheel{i}" type="cylinder" size="{_vec([0.8 * d, max(z, 0.25 * rho)])}" '
+        'contype="0" conaffinity="0" rgba="0.6 0.6 0.6 1"/>'
+        + "".join(rollers)
+    )
+    return inner, pairs
 
 
 def _yaw(quat: FloatArray) -> float:
@@ -239,6 +411,12 @@ class MujocoPlant:
         self._wheel_dof = np.array(
             [m.jnt_dofadr[m.joint(f"wheel{i}").id] for i in range(self.n_wheels)]
         )
+        n_rollers = self.settings.roller_count if self.settings.wheel_model == "rollers" else 0
+        self._roller_dof = np.array(
+            [[m.jnt_dofadr[m.joint(f"roller{i}_{k}").id] for k in range(n_rollers)]
+             for i in range(self.n_wheels)],
+            dtype=int,
+        ).reshape(self.n_wheels, n_rollers)
         self._act = np.array([m.actuator(f"wheel{i}").id for i in range(self.n_wheels)])
         self._eq = np.array([m.equality(f"lock{i}").id for i in range(self.n_wheels)])
         self._kv = self.settings.kv
@@ -399,3 +577,8 @@ class MujocoPlant:
     def wheel_speeds(self) -> FloatArray:
         """Instantaneous wheel joint speeds [rad/s], shape ``(n,)``."""
         return self.data.qvel[self._wheel_dof].copy()
+
+    def roller_speeds(self) -> FloatArray:
+        """Instantaneous roller hinge speeds [rad/s] relative to their wheel, shape
+        ``(n, roller_count)`` (``(n, 0)`` for the capsule model)."""
+        return self.data.qvel[self._roller_dof].copy()
