@@ -40,6 +40,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/campaign.py
 	$(BIN)/python benchmarks/mujoco_validation.py
 	$(BIN)/python benchmarks/mujoco_missions.py
+	$(BIN)/python benchmarks/mujoco_rollers.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

@@ -151,6 +151,9 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "campaign": ("campaign.py", "Campaign throughput with local workers."),
     "mujoco-missions": ("mujoco_missions.py", "Every built-in mission on both plants."),
     "mujoco-validation": ("mujoco_validation.py", "MuJoCo plant: slip, transients, faults."),
+    "mujoco-rollers": (
+        "mujoco_rollers.py", "Roller wheel model against the capsule one: tables, missions, cost."
+    ),
 }
 
 
