@@ -143,6 +143,15 @@ What the rollers change, and why:
   with the capsule): with two driven wheels one direction of the base is set by drag and
   inertia, and the rollers change both.
 
+In closed loop (same script, fault-aware controller, the 9 built-in scenarios with ``paper`` and
+``paper-obstacles`` in modes 0-3 and ``paper`` with a free-spinning wheel 1-3: 18 missions) the
+rollers give what the capsule gives: 17/18 completed (the double fault stops, as it should),
+15/15 faults isolated, no false alarm, no collision, 1.3x the wall time. With stiff servos
+(``--stiff``: ``kv`` 5 N m s/rad, 3 N m) both models fall to 12/18, locked wheels taken for
+partial ones and the base stopped as uncontrollable; on the rollers one locked wheel is isolated
+as the wrong wheel (``paper-obstacles`` mode 2). The detector and controller were left as
+they are.
+
 Faults (:class:`omnifault.model.Fault`)
 ---------------------------------------
 * ``locked``: the motor is off and the joint is held at its angle at the onset by an equality
