@@ -15,6 +15,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from omnifault.codegen import compiled_function
+
 FloatArray = NDArray[np.float64]
 
 
@@ -75,13 +77,19 @@ class Binding:
 
 
 class Compiled:
-    """A packed CasADi function evaluated in place on preallocated NumPy buffers."""
+    """A packed CasADi function evaluated in place on preallocated NumPy buffers.
 
-    def __init__(self, fun: ca.Function, inp: Layout, out: Layout) -> None:
+    With ``native`` (default) the function is compiled to C once per machine
+    (:func:`omnifault.codegen.compiled_function`; the same numbers, about ten times faster);
+    ``fun`` keeps the symbolic function.
+    """
+
+    def __init__(self, fun: ca.Function, inp: Layout, out: Layout, native: bool = True) -> None:
         # the buffer interface moves nonzeros only: every entry must be structurally present
         if fun.nnz_in(0) != inp.size or fun.nnz_out(0) != out.size:
             raise RuntimeError(f"{fun.name()}: packed input/output must be dense")
         self.fun = fun
+        self.native = compiled_function(fun) if native else fun
         self.inp_layout = inp
         self.out_layout = out
 
@@ -89,7 +97,7 @@ class Compiled:
         """Fresh buffers, their views and the function that evaluates on them."""
         ibuf = np.zeros(self.inp_layout.size)
         obuf = np.zeros(self.out_layout.size)
-        buf, trigger = self.fun.buffer()
+        buf, trigger = self.native.buffer()
         # the SWIG typemap takes the buffer and its size from one memoryview
         buf.set_arg(0, memoryview(ibuf))  # type: ignore[call-arg, arg-type]
         buf.set_res(0, memoryview(obuf))  # type: ignore[call-arg, arg-type]
