@@ -8,6 +8,7 @@ from omnifault.sim.controllers import (
     ControlStep,
     NMPCController,
     Planner,
+    StepObserver,
     make_detector,
 )
 from omnifault.sim.loop import Simulator, as_scenario, make_plant, run_scenario
@@ -41,6 +42,7 @@ __all__ = [
     "SimResult",
     "Simulator",
     "SolverMetrics",
+    "StepObserver",
     "Trace",
     "as_scenario",
     "distance_to_polyline",

@@ -141,6 +141,20 @@ class Controller(Protocol):
     def waypoints_reached(self) -> int: ...
 
 
+class StepObserver(Protocol):
+    """Watches a run as it happens (a live view, a log writer): called by the loop after each
+    control period, with the true pose at its start, what the controller did and the wheel
+    speeds the plant really turned at over it."""
+
+    def on_start(self, mission: Mission, hypotheses: tuple[str, ...]) -> None: ...
+
+    def on_step(
+        self, k: int, t: float, q_true: FloatArray, step: ControlStep, omega_actual: FloatArray
+    ) -> None: ...
+
+    def on_end(self, status: str) -> None: ...
+
+
 class Planner(Protocol):
     """Computes a wheel command from a pose estimate: :class:`omnifault.control.NMPC`, or
     another solver of the same problem (benchmarks)."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -21,7 +21,7 @@ import numpy as np
 from omnifault.config import Scenario, ScenarioError, load_scenario, scenario_from_dict
 from omnifault.control import NMPC, NMPCSettings
 from omnifault.model import FaultKind, RobotParams, fault_vectors, min_clearance
-from omnifault.sim.controllers import CONTROLLERS, Controller, NMPCController
+from omnifault.sim.controllers import CONTROLLERS, Controller, NMPCController, StepObserver
 from omnifault.sim.metrics import (
     DetectionMetrics,
     FaultRecord,
@@ -138,6 +138,7 @@ class Simulator:
         *,
         bound: bool = False,
         stop_at_goal: bool = True,
+        observers: Sequence[StepObserver] = (),
     ) -> SimResult:
         """Run one mission.
 
@@ -159,6 +160,8 @@ class Simulator:
             could reach on this run's commands.
         stop_at_goal : bool
             End at the last waypoint (default); ``False`` holds there for the whole duration.
+        observers : sequence of StepObserver
+            Told of every control period as it happens (a live view, a log writer).
         """
         sc = as_scenario(scenario)
         seed = sc.noise.seed if seed is None else int(seed)
@@ -179,9 +182,13 @@ class Simulator:
         trace = Trace.allocate(
             mission.steps, mission.n_wheels, len(ctrl.hypotheses), mission.nmpc.horizon + 1
         )  # the plan's room is counted against the memory limit before the run starts
+        for obs in observers:
+            obs.on_start(mission, tuple(ctrl.hypotheses))
         status, k_end, time_to_goal, q_end = self._loop(
-            mission, ctrl, plant, sensor, trace, z, progress
+            mission, ctrl, plant, sensor, trace, z, progress, observers
         )
+        for obs in observers:
+            obs.on_end(status)
         return self._result(
             sc, mission, ctrl, seed, status, trace.truncated(k_end), q_end, time_to_goal, bound,
             wall0,
@@ -191,6 +198,7 @@ class Simulator:
     def _loop(
         mission: Mission, ctrl: Controller, plant: Plant, sensor: PoseSensor, trace: Trace,
         z: Any, progress: Callable[[int, int], None] | None,
+        observers: Sequence[StepObserver] = (),
     ) -> tuple[str, int, float | None, np.ndarray]:
         """Step the mission; return ``(status, steps logged, time to goal, final true pose)``."""
         K, dt = mission.steps, mission.dt
@@ -207,8 +215,11 @@ class Simulator:
             if s.stop:
                 trace.omega_actual[k] = 0.0
                 return "uncontrollable", k + 1, None, q
+            q_k = q
             q = plant.step(s.u, t)
             trace.omega_actual[k] = plant.last_omega_actual
+            for obs in observers:
+                obs.on_step(k, t, q_k, s, plant.last_omega_actual)
             z = sensor.measure(q)
             if progress is not None:
                 progress(k + 1, K)
