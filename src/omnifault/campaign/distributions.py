@@ -141,6 +141,8 @@ class Jitter(_Dist):
             return [
                 float(v + rng.uniform(-ak, ak)) for v, ak in zip(current, widths, strict=True)
             ]
+        if not isinstance(current, dict):
+            raise ValueError(f"jitter adds noise to float values, not to {_describe(current)}")
         keys = [k for k, v in current.items() if _is_float(v)]
         widths = self._half_widths(len(keys))
         if len(widths) != len(keys):
@@ -190,12 +192,12 @@ def parse_distribution(path: str, raw: Any) -> Distribution:
         if w is not None:
             if (
                 not isinstance(w, list) or len(w) != len(p)
-                or not all(_is_number(x) and math.isfinite(x) and x >= 0 for x in w)
-                or sum(w) <= 0
+                or not all(_is_number(x) and _finite(x) and x >= 0 for x in w)
+                or not 0 < sum(w) < math.inf
             ):
                 raise ValueError(
                     f"vary {path!r}: choice weights must be {len(p)} finite numbers >= 0 with a "
-                    f"positive sum (one per value), got {w!r}"
+                    f"positive, finite sum (one per value), got {w!r}"
                 )
             return Choice(choice=p, weights=[float(x) for x in w])
         return Choice(choice=p)
@@ -209,7 +211,7 @@ def parse_distribution(path: str, raw: Any) -> Distribution:
                 f"vary {path!r}: jitter needs a number or a list of numbers (half-widths), "
                 f"got {p!r}"
             )
-        if not all(math.isfinite(x) and x >= 0 for x in a):
+        if not all(_finite(x) and x >= 0 for x in a):
             raise ValueError(
                 f"vary {path!r}: jitter half-widths must be finite and >= 0, got {p!r}"
             )
@@ -218,7 +220,7 @@ def parse_distribution(path: str, raw: Any) -> Distribution:
         names = {"uniform": "[low, high]", "normal": "[mean, std]", "randint": "[low, high]"}
         raise ValueError(f"vary {path!r}: {kind} needs {names[kind]}, got {p!r}")
     a, b = p
-    if not (math.isfinite(a) and math.isfinite(b)):
+    if not (_finite(a) and _finite(b)):
         raise ValueError(f"vary {path!r}: {kind} parameters must be finite, got {p!r}")
     if kind == "uniform":
         if a > b:
@@ -232,7 +234,17 @@ def parse_distribution(path: str, raw: Any) -> Distribution:
         raise ValueError(f"vary {path!r}: randint needs integer bounds, got {p!r}")
     if a > b:
         raise ValueError(f"vary {path!r}: randint needs low <= high, got {p!r}")
+    if not (-(2**63) <= a and b < 2**63 - 1):
+        raise ValueError(f"vary {path!r}: randint bounds must be 64-bit integers, got {p!r}")
     return RandInt(randint=(int(a), int(b)))
+
+
+def _finite(x: Any) -> bool:
+    """A finite number a float can hold (an integer too large for a float is not)."""
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
 
 
 def _is_number(x: Any) -> bool:

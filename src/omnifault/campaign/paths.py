@@ -106,28 +106,38 @@ def expand_path(path: str, data: Any) -> list[str]:
     return [format_path(list(t)) for t in out]
 
 
-def get_path(data: Any, path: str) -> Any:
-    """Value at a concrete ``path`` (no wildcard)."""
+def _walk(data: Any, path: str, tokens: list[Token | None]) -> Any:
+    """The node at ``tokens``; :class:`PathError` when the path does not lead anywhere."""
     node = data
-    for tok in parse_path(path):
+    for i, tok in enumerate(tokens):
         if tok is None:
-            raise PathError(f"get_path needs a concrete path, got {path!r}")
-        node = node[tok]
+            raise PathError(f"a wildcard path cannot be read or written directly, got {path!r}")
+        if isinstance(tok, str) and isinstance(node, dict) and tok in node:
+            node = node[tok]
+        elif isinstance(tok, int) and isinstance(node, list) and tok < len(node):
+            node = node[tok]
+        else:
+            here = format_path(tokens[:i]) or "the scenario"
+            what = f"list of {len(node)}" if isinstance(node, list) else _kind(node)
+            raise PathError(
+                f"path {path!r} does not exist in the sampled scenario ({here} is a {what}: "
+                "an earlier vary entry changed its shape)"
+            )
     return node
 
 
+def get_path(data: Any, path: str) -> Any:
+    """Value at a concrete ``path`` (no wildcard); :class:`PathError` if it does not exist."""
+    return _walk(data, path, parse_path(path))
+
+
 def set_path(data: Any, path: str, value: Any) -> None:
-    """Replace the value at a concrete ``path`` in place."""
+    """Replace the value at a concrete ``path`` in place; :class:`PathError` if it does not
+    exist."""
     tokens = parse_path(path)
-    node = data
-    for tok in tokens[:-1]:
-        if tok is None:
-            raise PathError(f"set_path needs a concrete path, got {path!r}")
-        node = node[tok]
-    last = tokens[-1]
-    if last is None:
-        raise PathError(f"set_path needs a concrete path, got {path!r}")
-    node[last] = value
+    _walk(data, path, tokens)  # the whole path must exist, its last key or index too
+    parent = _walk(data, path, tokens[:-1])
+    parent[tokens[-1]] = value
 
 
 def _kind(node: Any) -> str:

@@ -43,18 +43,24 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from omnifault.campaign.distributions import Distribution, parse_distribution
 from omnifault.campaign.paths import PathError, expand_path, get_path, set_path
 from omnifault.sim.controllers import CONTROLLERS
 
-_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx|inproc)://\S+$")
+#: A Dask scheduler address: ``scheme://HOST:PORT`` with a scheme Dask speaks.
+SCHEDULER_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx|inproc)://\S+$")
 
 
 class CampaignError(ValueError):
-    """A campaign file that does not validate; the message names the field or path."""
+    """A campaign file, argument or directory that is refused; one line naming the field,
+    path or file."""
+
+
+class CampaignWarning(UserWarning):
+    """Something a campaign repaired or passed over (a damaged journal line, a rebuilt
+    ``campaign.json``, an unreadable results file); one line naming the file."""
 
 
 class CampaignSpec(BaseModel):
@@ -110,7 +116,7 @@ class CampaignSpec(BaseModel):
     @field_validator("scheduler")
     @classmethod
     def _scheduler(cls, v: str | None) -> str | None:
-        if v is not None and not _ADDRESS.match(v):
+        if v is not None and not SCHEDULER_ADDRESS.match(v):
             raise ValueError(f"scheduler must be an address like tcp://HOST:PORT, got {v!r}")
         return v
 
@@ -196,7 +202,7 @@ class Campaign:
 
     def sample(self, run: int) -> RunSample:
         """Sample run ``run``'s scenario, redrawing invalid ones from the run's own stream."""
-        from omnifault.config import ScenarioError, scenario_from_dict
+        from omnifault.config import scenario_from_dict
 
         sample_ss, seed = self.run_seeds(run)
         rng = np.random.default_rng(sample_ss)
@@ -211,8 +217,9 @@ class Campaign:
                     set_path(draft, path, value)
                     params[path] = copy.deepcopy(value)
                 sc = scenario_from_dict(draft, f"run {run} sampled scenario")
-            except (ScenarioError, ValueError, TypeError) as err:
-                last = str(err)
+            except (ValueError, TypeError, LookupError, ArithmeticError) as err:
+                # ScenarioError, PathError (an earlier entry changed the structure), overflow
+                last = str(err) or type(err).__name__
                 continue
             return RunSample(run, seed, sc.model_dump(mode="json"), params, attempt)
         return RunSample(
@@ -227,12 +234,17 @@ def campaign_from_dict(
     """Validate a campaign mapping against its scenario; raise :class:`CampaignError`."""
     from omnifault.config import ScenarioError, load_scenario, scenario_from_dict
 
+    if data is None:
+        raise CampaignError(f"{source} is empty: a campaign file is a YAML mapping (name, "
+                            "scenario, runs, ...)")
     if not isinstance(data, dict):
         raise CampaignError(f"{source} must be a YAML mapping, got {type(data).__name__}")
     try:
         spec = CampaignSpec.model_validate(data)
     except ValidationError as err:
         raise CampaignError(_format(err, source)) from None
+    except RecursionError:
+        raise CampaignError(f"{source} nests too deeply") from None
 
     ref = spec.scenario
     candidate = Path(ref)
@@ -245,6 +257,10 @@ def campaign_from_dict(
         base = load_scenario(ref).model_dump(mode="json")
     except ScenarioError as err:
         raise CampaignError(f"{source}: scenario: {err}") from None
+    except (OSError, ValueError) as err:  # a name too long for a path, a NUL byte, ...
+        reason = getattr(err, "strerror", None) or str(err)
+        shown = ref if len(ref) <= 80 else ref[:77] + "..."
+        raise CampaignError(f"{source}: scenario: {shown!r} cannot be read ({reason})") from None
 
     for path, value in spec.set_.items():
         try:
@@ -300,16 +316,12 @@ def _probe(source: str, path: str, targets: list[str], dist: Distribution, base:
 
 
 def _format(err: ValidationError, source: str) -> str:
-    lines = [f"{source} is invalid:"]
-    for e in err.errors():
-        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        loc = loc.replace("set_", "set")
-        msg = e["msg"].removeprefix("Value error, ")
-        inp = e.get("input")
-        shown = "" if isinstance(inp, dict | list) or "got" in msg else f" (got {inp!r})"
-        head = "" if msg.startswith(loc.split(".")[0] + " ") else f"{loc}: "
-        lines.append(f"  {head}{msg}{shown}")
-    return "\n".join(lines)
+    """One line naming each wrong field (``vary``, ``set`` and ``faults[0].time`` alike)."""
+    from omnifault.config.files import format_validation_error
+
+    text = format_validation_error(err, source)
+    # the vary / set checks name their own entry ("vary 'x': ..."): say it once
+    return re.sub(r"\b(vary|set): (?=\1 )", "", text)
 
 
 def _builtin_dir() -> Any:
@@ -324,24 +336,58 @@ def list_campaigns() -> list[str]:
     return sorted(p.name.removesuffix(".yaml") for p in d.iterdir() if p.name.endswith(".yaml"))
 
 
-def load_campaign(name_or_path: str | Path) -> Campaign:
-    """Load and validate a campaign file (a path, or the name of a built-in campaign)."""
-    path = Path(name_or_path)
-    if path.suffix in (".yaml", ".yml") or path.exists():
-        if not path.is_file():
-            raise CampaignError(f"campaign file {str(path)!r} does not exist")
-        source, text, base_dir = str(path), path.read_text(), path.parent
-    else:
-        res = _builtin_dir() / f"{name_or_path}.yaml"
-        if not res.is_file():
-            names = ", ".join(list_campaigns()) or "none"
-            raise CampaignError(
-                f"no campaign file {str(name_or_path)!r} and no built-in campaign of that name "
-                f"(built-ins: {names})"
-            )
-        source, text, base_dir = f"built-in campaign {name_or_path!r}", res.read_text(), None
+def _builtin_text(name: str) -> str:
+    res = _builtin_dir() / f"{name}.yaml"
+    if not res.is_file():
+        names = ", ".join(list_campaigns()) or "none"
+        raise CampaignError(
+            f"no campaign file {name!r} and no built-in campaign of that name "
+            f"(built-ins: {names})"
+        )
+    return str(res.read_text(encoding="utf-8"))
+
+
+def _is_path(name_or_path: str | Path) -> bool:
+    text = str(name_or_path)
+    path = Path(text)
+    if isinstance(name_or_path, Path) or path.suffix in (".yaml", ".yml") or "/" in text:
+        return True
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise CampaignError(f"{source} is not valid YAML: {err}") from None
+        return path.exists()
+    except (OSError, ValueError):  # a name too long, or with a NUL byte, is no file
+        return False
+
+
+def load_campaign(name_or_path: str | Path) -> Campaign:
+    """Load and validate a campaign file (a path, or the name of a built-in campaign).
+
+    Raises :class:`CampaignError` with one line naming the file and the field.
+    """
+    from omnifault.config.files import parse_yaml, read_text_file
+
+    if _is_path(name_or_path):
+        path = Path(name_or_path)
+        source, base_dir = str(path), path.parent
+        try:
+            text = read_text_file(path, "campaign file", error=CampaignError)
+        except (OSError, ValueError) as err:
+            if isinstance(err, CampaignError):
+                raise
+            raise CampaignError(f"campaign file {source!r} cannot be read: {err}") from None
+    else:
+        source, base_dir = f"built-in campaign {str(name_or_path)!r}", None
+        text = _builtin_text(str(name_or_path))
+    data = parse_yaml(text, source, error=CampaignError)
     return campaign_from_dict(data, source, base_dir=base_dir)
+
+
+def describe_campaigns() -> dict[str, str]:
+    """``{name: one-line description}`` of every built-in campaign file."""
+    from omnifault.config.files import parse_yaml
+
+    out = {}
+    for name in list_campaigns():
+        data = parse_yaml(_builtin_text(name), name, error=CampaignError)
+        desc = data.get("description", "") if isinstance(data, dict) else ""
+        out[name] = " ".join(str(desc).split())
+    return out
