@@ -51,6 +51,7 @@ class InlineExecutor:
 
 
 def _worker_main(conn: Any, run_fn: RunFn | None) -> None:
+    """A local worker: run the tasks the parent sends until told to stop or the pipe is gone."""
     # Ctrl-C reaches the whole process group; the parent decides what to do with the workers.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     while True:
@@ -60,7 +61,11 @@ def _worker_main(conn: Any, run_fn: RunFn | None) -> None:
             return
         if task is None:
             return
-        conn.send(execute_task(task, run_fn))
+        outcome = execute_task(task, run_fn)
+        try:
+            conn.send(outcome)
+        except OSError:  # BrokenPipeError and the like: the parent is gone, so is the row
+            return
 
 
 @contextlib.contextmanager
