@@ -1,7 +1,9 @@
 """Campaign statistics per controller, ``summary.json`` and ``report.md``.
 
 Everything here is computed from the results table alone (``results.parquet``), so
-:func:`build_report` can rebuild the summary and the figures of any campaign directory.
+:func:`build_report` can rebuild the summary and the figures of any campaign directory; the one
+exception is ``journal_skipped_lines``, the damaged lines of the directory's journal (its line
+numbers and why), reported so that no skipped row goes unnoticed.
 
 Definitions (per controller; rows with status ``error`` are counted, then left out):
 
@@ -17,6 +19,9 @@ Definitions (per controller; rows with status ``error`` are counted, then left o
   faster than the bound;
 * isolation confusion matrix: true first-fault wheel (0: no fault) against the detector's wheel
   (0: nothing detected);
+* a second fault: detection and isolation above are of each row's *first* fault (the detector
+  names one wheel per row); rows whose second fault's onset is before the end of the run are
+  counted (``second_fault_rows``) with how many of them stopped as ``uncontrollable``;
 * false alarms per hour: false alarms over hours of fault-free driving (until the onset, or the
   whole run without a fault);
 * solver: distribution over rows of the per-run median and p95 solve times, worst solve time,
@@ -27,13 +32,22 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from omnifault.campaign.journal import (
+    JOURNAL,
+    SHOWN_SKIPPED,
+    Journal,
+    SkippedLine,
+    describe_skipped,
+)
+from omnifault.campaign.spec import CampaignWarning
 from omnifault.sim.table import active_fault, column, is_nan, numeric, run_end_s, truthy
 
 Z95 = 1.959963984540054  # standard normal 97.5 % quantile
@@ -105,6 +119,22 @@ def confusion_matrix(df: pd.DataFrame, n_wheels: int) -> np.ndarray:
     return m
 
 
+def second_fault_active(df: pd.DataFrame) -> pd.Series:
+    """Rows whose second fault (``faults_json[1]``) begins before the end of the run."""
+    end = run_end_s(df)
+
+    def onset(text: Any) -> float:
+        try:
+            faults: Any = json.loads(text) if isinstance(text, str) else None
+            return float(faults[1]["time_s"])
+        except (ValueError, TypeError, LookupError):
+            return math.nan
+
+    t = pd.Series([onset(v) for v in column(df, "faults_json", None)], index=df.index,
+                  dtype=float)
+    return t.notna() & (end.isna() | (t < end))
+
+
 def ecdf(values: Any) -> dict[str, list[float]]:
     """Empirical CDF: sorted values and ``F = i / n`` at each."""
     v = np.sort(np.asarray([x for x in values if x is not None and not is_nan(x)], dtype=float))
@@ -153,6 +183,11 @@ def summarize_controller(df: pd.DataFrame, n_wheels: int) -> dict[str, Any]:
             "faster_than_bound": (float((ratio < 1.0).mean()) if ratio.size else None),
         },
     }
+    second = second_fault_active(fin)
+    out["detection"]["second_fault_rows"] = int(second.sum())
+    out["detection"]["second_fault_uncontrollable"] = int(
+        (second & (fstatus == "uncontrollable")).sum()
+    )
     m = confusion_matrix(fin, n_wheels)
     rows_f = m[1:, :] if n_wheels else m[:0]
     correct = int(np.trace(m[1:, 1:])) if n_wheels else 0
@@ -191,11 +226,18 @@ def summarize_controller(df: pd.DataFrame, n_wheels: int) -> dict[str, Any]:
     return out
 
 
-def summarize(df: pd.DataFrame, campaign: str | None = None) -> dict[str, Any]:
-    """``summary.json``: campaign-wide counts and :func:`summarize_controller` per controller."""
+def summarize(
+    df: pd.DataFrame,
+    campaign: str | None = None,
+    skipped_lines: Sequence[SkippedLine] = (),
+) -> dict[str, Any]:
+    """``summary.json``: campaign-wide counts and :func:`summarize_controller` per controller
+    (and the journal's ``skipped_lines``, if any)."""
+    skipped = [s.to_dict() for s in skipped_lines]
     if "controller" not in df.columns or df.empty:
         return {"campaign": campaign, "rows": 0, "runs": 0, "controllers": [],
-                "per_controller": {}}
+                "per_controller": {}, "redraws": {"total": 0, "max": 0, "runs_with_redraws": 0},
+                "journal_skipped_lines": skipped}
     nw = numeric(df, "n_wheels").dropna()
     if not len(nw):
         nw = numeric(df, "fault_wheel").dropna()
@@ -215,6 +257,7 @@ def summarize(df: pd.DataFrame, campaign: str | None = None) -> dict[str, Any]:
             c: summarize_controller(df[df["controller"].astype(str) == c], n_wheels)
             for c in controllers
         },
+        "journal_skipped_lines": skipped,
     }
 
 
@@ -244,6 +287,25 @@ def _pct_ci(r: dict[str, Any]) -> str:
     return f"{100 * r['rate']:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}] ({r['k']}/{r['n']})"
 
 
+def _notes(summary: dict[str, Any]) -> list[str]:
+    """Paragraphs about what the table leaves out: skipped journal lines, second faults."""
+    notes = []
+    skipped = summary.get("journal_skipped_lines") or []
+    if skipped:
+        lines = ", ".join(f"{s['line']} ({s['reason']})" for s in skipped[:SHOWN_SKIPPED])
+        more = f" and {len(skipped) - SHOWN_SKIPPED} more" if len(skipped) > SHOWN_SKIPPED else ""
+        notes += [f"**{len(skipped)} damaged line(s) of `{JOURNAL}` were skipped**: line "
+                  f"{lines}{more}. The rows they held, if any, were run again when the campaign "
+                  "resumed.", ""]
+    second = sum(s["detection"]["second_fault_rows"] for s in summary["per_controller"].values())
+    if second:
+        notes += [f"{second} rows had a second fault. Detection, delays and isolation are of "
+                  "each row's first fault only (the detector names one wheel per row); the "
+                  "second fault shows in how many of those runs stopped as `uncontrollable` "
+                  "(row \"rows with a second fault\").", ""]
+    return notes
+
+
 def render_report(summary: dict[str, Any], figures: Sequence[str] = ()) -> str:
     """``report.md`` text of a summary."""
     pc = summary["per_controller"]
@@ -259,6 +321,7 @@ def render_report(summary: dict[str, Any], figures: Sequence[str] = ()) -> str:
         "Success and detection rates with 95 % Wilson intervals; delays in seconds; rows with "
         "status `error` are counted and left out of every other figure.",
         "",
+        *_notes(summary),
         "| | " + " | ".join(f"`{c}`" for c in names) + " |",
         "|---|" + "---|" * len(names),
     ]
@@ -288,6 +351,10 @@ def render_report(summary: dict[str, Any], figures: Sequence[str] = ()) -> str:
     row("detected faster than the bound", lambda s: _share(
         s["detection"]["vs_bound"]["faster_than_bound"]))
     row("isolation correct", lambda s: _pct_ci(s["isolation"]["correct"]))
+    if any(pc[c]["detection"]["second_fault_rows"] for c in names):
+        row("rows with a second fault (stopped uncontrollable)", lambda s: (
+            f"{s['detection']['second_fault_rows']} "
+            f"({s['detection']['second_fault_uncontrollable']})"))
     row("false alarms (per fault-free hour)", lambda s: (
         f"{s['false_alarms']['total']} ({_fmt(s['false_alarms']['per_hour'])})"))
     row("tracking RMSE median / p95 [m]", lambda s: (
@@ -315,34 +382,70 @@ def render_report(summary: dict[str, Any], figures: Sequence[str] = ()) -> str:
     return "\n".join(lines)
 
 
+#: ``progress(step, done, total)`` of :func:`build_report` and :func:`write_report`.
+Progress = Callable[[str, int, int], None]
+
+
 def write_report(
     df: pd.DataFrame,
     out_dir: str | Path,
     figures: bool = True,
     fmt: str = "png",
     campaign: str | None = None,
+    skipped_lines: Sequence[SkippedLine] = (),
+    progress: Progress | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
-    """Write ``summary.json``, ``report.md`` and (optionally) the figures; return the summary."""
+    """Write ``summary.json``, ``report.md`` and (optionally) the figures; return the summary.
+
+    ``progress(step, done, total)`` is called before each step (statistics, figures, files).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = summarize(df, campaign=campaign)
+    draw = figures and not df.empty and "controller" in df.columns
+    steps = ["statistics", *(["figures"] if draw else []), "summary.json and report.md"]
+    tell = progress or (lambda step, done, total: None)
+    tell(steps[0], 0, len(steps))
+    summary = summarize(df, campaign=campaign, skipped_lines=skipped_lines)
     fig_paths: list[Path] = []
-    if figures and summary["rows"]:
+    if draw and summary["rows"]:
         from omnifault.viz.campaign import save_campaign_figures
 
+        tell("figures", 1, len(steps))
         fig_paths = save_campaign_figures(df, out, fmt=fmt)
+    tell(steps[-1], len(steps) - 1, len(steps))
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "report.md").write_text(render_report(summary, [str(p) for p in fig_paths]) + "\n")
+    tell("done", len(steps), len(steps))
     return summary, [out / "summary.json", out / "report.md", *fig_paths]
 
 
 def build_report(
-    path: str | Path, out_dir: str | Path | None = None, figures: bool = True, fmt: str = "png"
+    path: str | Path,
+    out_dir: str | Path | None = None,
+    figures: bool = True,
+    fmt: str = "png",
+    progress: Progress | None = None,
 ) -> tuple[dict[str, Any], list[Path]]:
-    """Rebuild summary, report and figures from a campaign directory's results file alone."""
+    """Rebuild summary, report and figures from a campaign directory's results file alone
+    (and the damaged lines of its journal, which are reported).
+
+    Raises ``ValueError`` with one line naming the file when there is nothing to read.
+    """
     from omnifault.campaign.results import read_results
 
     p = Path(path)
+    if progress is not None:
+        progress("reading the results", 0, 1)
     df = read_results(p)
+    journal = p / JOURNAL if p.is_dir() else p if p.suffix == ".jsonl" else None
+    skipped: list[SkippedLine] = []
+    if journal is not None and journal.is_file():
+        try:
+            skipped = Journal(journal).read().skipped
+        except OSError:
+            skipped = []  # read_results already said what it could not read
+        if skipped:
+            warnings.warn(describe_skipped(journal, skipped), CampaignWarning, stacklevel=2)
     target = Path(out_dir) if out_dir is not None else (p if p.is_dir() else p.parent)
-    return write_report(df, target, figures=figures, fmt=fmt)
+    return write_report(df, target, figures=figures, fmt=fmt, skipped_lines=skipped,
+                        progress=progress)
