@@ -9,12 +9,11 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
-import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from synthetic_campaign import Interrupt, campaign, run, start_in_a_process, wait_for_rows
 
 from omnifault.campaign import (
     CampaignError,
@@ -27,35 +26,9 @@ from omnifault.campaign import (
     read_results,
     replay,
     row_metrics,
-    run_campaign,
 )
 from omnifault.campaign.results import JOURNAL, Journal
 from omnifault.campaign.synthetic import synthetic_run
-
-SPEC = {
-    "name": "synthetic",
-    "scenario": "paper-obstacles",
-    "runs": 8,
-    "seed": 4,
-    "controllers": ["fault-aware", "unaware"],
-    "vary": {
-        "faults[0].wheel": {"choice": [1, 2, 3]},
-        "faults[0].time": {"uniform": [5.0, 30.0]},
-        "start": {"jitter": [0.2, 0.2, 0.3]},
-        "obstacles[*]": {"jitter": [0.2, 0.2, 0.0]},
-    },
-}
-
-
-def campaign(**changes):
-    return campaign_from_dict({**SPEC, **changes})
-
-
-def run(c, out, **kw):
-    kw.setdefault("run_fn", synthetic_run)
-    kw.setdefault("progress", False)
-    kw.setdefault("figures", False)
-    return run_campaign(c, out, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -113,34 +86,20 @@ def test_dask_local_cluster_gives_the_same_results(reference, tmp_path):
     assert compare_results(res.results, ref.results) == []
 
 
-class _Interrupt:
-    """Run function that presses Ctrl-C before its ``after``-th call."""
-
-    def __init__(self, after: int) -> None:
-        self.after = after
-        self.calls = 0
-
-    def __call__(self, scenario, controller, seed):
-        self.calls += 1
-        if self.calls > self.after:
-            raise KeyboardInterrupt
-        return synthetic_run(scenario, controller, seed)
-
-
 def test_interrupt_keeps_finished_rows_and_resume_completes(reference, tmp_path):
     _, ref = reference
     out = tmp_path / "c"
-    fn = _Interrupt(after=5)
+    fn = Interrupt(after=5)
     with pytest.raises(KeyboardInterrupt):
         run(campaign(), out, workers=0, run_fn=fn)
     assert len(Journal(out / JOURNAL).load()) == 5
     assert len(read_results(out / "results.parquet")) == 5
     assert not (out / "summary.json").exists()
-    counting = _Interrupt(after=10**6)
+    counting = Interrupt(after=10**6)
     res = run(campaign(), out, workers=0, run_fn=counting)
     assert (res.resumed_rows, res.new_rows, counting.calls) == (5, 11, 11)
     assert compare_results(res.results, ref.results) == []
-    again = _Interrupt(after=10**6)
+    again = Interrupt(after=10**6)
     res = run(campaign(), out, workers=0, run_fn=again)
     assert (res.new_rows, again.calls) == (0, 0)
 
@@ -149,7 +108,7 @@ def test_torn_journal_line_is_dropped(reference, tmp_path):
     _, ref = reference
     out = tmp_path / "torn"
     with pytest.raises(KeyboardInterrupt):
-        run(campaign(), out, workers=0, run_fn=_Interrupt(after=3))
+        run(campaign(), out, workers=0, run_fn=Interrupt(after=3))
     with open(out / JOURNAL, "a") as fh:
         fh.write('{"run": 7, "controller": "unaw')  # killed mid-write
     assert len(Journal(out / JOURNAL).load()) == 3
@@ -159,34 +118,14 @@ def test_torn_journal_line_is_dropped(reference, tmp_path):
     assert compare_results(res.results, ref.results) == []
 
 
-_CTRL_C_SCRIPT = textwrap.dedent("""
-    import functools, sys
-    from omnifault.campaign import campaign_from_dict, run_campaign
-    from omnifault.campaign.synthetic import synthetic_run
-    if __name__ == "__main__":
-        c = campaign_from_dict({spec!r})
-        run_campaign(c, sys.argv[1], workers=2, progress=False, figures=False,
-                     run_fn=functools.partial(synthetic_run, sleep_s=0.25))
-""")
-
-
 def test_ctrl_c_in_a_real_process_then_resume(reference, tmp_path):
     """SIGINT to a campaign with two worker processes: finished rows stay, re-running ends."""
     _, ref = reference
     out = tmp_path / "sig"
-    script = tmp_path / "camp.py"
-    script.write_text(_CTRL_C_SCRIPT.format(spec=SPEC))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    proc = subprocess.Popen([sys.executable, str(script), str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = start_in_a_process(tmp_path, out, 0.25, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
-        journal = out / JOURNAL
-        while time.monotonic() < deadline:
-            if journal.is_file() and journal.read_bytes().count(b"\n") >= 4:
-                break
-            time.sleep(0.05)
-        else:
+        if not wait_for_rows(out / JOURNAL, 4):
             pytest.fail("the campaign wrote no rows: " + proc.stderr.read().decode()[-2000:])
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
@@ -283,7 +222,7 @@ def test_runs_override_extends_and_resumes(reference, tmp_path):
 def test_another_campaign_in_the_same_directory_is_refused(reference, tmp_path):
     out = tmp_path / "same"
     run(campaign(runs=1), out, workers=0)
-    with pytest.raises(CampaignError, match="holds rows of another campaign"):
+    with pytest.raises(CampaignError, match="holds another version of campaign .synthetic."):
         run(campaign(runs=1, seed=5), out, workers=0)
 
 
@@ -344,8 +283,18 @@ def test_executor_choice(tmp_path):
     assert make_executor(d).address == "tcp://h:1"
     with pytest.raises(CampaignError, match="no scheduler address"):
         make_executor(campaign(executor="dask"))
-    with pytest.raises(CampaignError, match="not both"):
-        make_executor(c, scheduler="tcp://h:1", dask_local=1)
+    # the arguments come before the file: --workers runs a dask campaign file locally
+    assert make_executor(d, workers=2).workers == 2
+    for kw in ({"scheduler": "tcp://h:1", "dask_local": 1}, {"workers": 2, "dask_local": 1},
+               {"workers": 0, "scheduler": "tcp://h:1"}):
+        with pytest.raises(CampaignError, match="only one of workers, scheduler and dask_local"):
+            make_executor(c, **kw)
+    for kw, msg in (({"dask_local": 0}, "dask_local must be an integer >= 1"),
+                    ({"workers": True}, "workers must be an integer >= 0"),
+                    ({"connect_timeout_s": -1.0}, "connect_timeout_s must be a number of "
+                     "seconds > 0"), ({"scheduler": "tcp://"}, "tcp://HOST:PORT")):
+        with pytest.raises(CampaignError, match=msg):
+            make_executor(c, **kw)
     with pytest.raises(CampaignError, match="tcp://HOST:PORT"):
         make_executor(c, scheduler="h:1")
     with pytest.raises(CampaignError, match="workers"):

@@ -4,14 +4,17 @@ Files in a campaign directory:
 
 ``journal.jsonl``
     One JSON record per finished (run, controller), appended and flushed to disk (``fsync``) the
-    moment it arrives: the source of truth, and what a re-run reads to resume. A line torn by a
-    crash while being written is dropped on the next start.
+    moment it arrives: the source of truth, and what a re-run reads to resume. Each record
+    carries its campaign's fingerprint. A line torn by a crash while being written is cut on
+    the next start; a damaged line elsewhere is skipped and reported, never the rows around it
+    (:mod:`omnifault.campaign.journal`).
 ``results.parquet`` and ``results.csv``
     The table (one row per (run, controller), sorted by run then controller), rewritten
     atomically from the journal at checkpoints and when the campaign stops for any reason.
 ``campaign.json``
-    The campaign file as validated, the base scenario and its fingerprint (resuming into a
-    directory that holds another campaign is refused).
+    The campaign file as validated, the base scenario and its fingerprint. Resuming into a
+    directory that holds another campaign is refused, whether ``campaign.json`` or the
+    journal's records say so (:mod:`omnifault.campaign.directory`).
 
 Columns: ``run, controller, seed, redraws, status, error``, the sampled parameters as
 ``param.<path>`` (lists and mappings flattened to their leaves, e.g. ``param.start[0]``,
@@ -29,12 +32,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
+from omnifault.campaign.journal import JOURNAL, Journal
 from omnifault.sim.result import TIMING_FIELDS
 from omnifault.sim.table import is_scalar, metrics_columns
 
@@ -48,52 +53,8 @@ MEASURED_COLUMNS: tuple[str, ...] = (
 )
 KEY_COLUMNS: tuple[str, ...] = ("run", "controller", "seed", "redraws", "status", "error")
 
-JOURNAL = "journal.jsonl"
 RESULTS_PARQUET = "results.parquet"
 RESULTS_CSV = "results.csv"
-META = "campaign.json"
-
-
-class Journal:
-    """Append-only JSON-lines file of finished rows, flushed and synced per row."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self._fh: Any = None
-
-    def load(self) -> list[dict[str, Any]]:
-        """Records on disk; a torn last line (crash mid-write) is cut off the file."""
-        if not self.path.exists():
-            return []
-        with open(self.path, "rb") as fh:
-            data = fh.read()
-        records: list[dict[str, Any]] = []
-        good = 0
-        lines = data.split(b"\n")
-        for line in lines[:-1]:  # the last piece is empty, or a line torn mid-write
-            if line.strip():
-                try:
-                    records.append(json.loads(line))
-                except json.JSONDecodeError:
-                    break
-            good += len(line) + 1
-        if good != len(data):
-            with open(self.path, "r+b") as fh:
-                fh.truncate(good)
-        return records
-
-    def append(self, record: dict[str, Any]) -> None:
-        if self._fh is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open
-        self._fh.write(json.dumps(record, allow_nan=True) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-
-    def close(self) -> None:
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
 
 
 def layout_of(scenario: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -113,11 +74,14 @@ def make_record(
     scenario_name: str,
     sample: Any,
     outcome: dict[str, Any],
+    fingerprint: str | None = None,
 ) -> dict[str, Any]:
-    """Join a run's sample (parameters, redraws, scenario) with a worker's outcome."""
+    """Join a run's sample (parameters, redraws, scenario) with a worker's outcome; the record
+    carries the campaign's ``fingerprint`` (the journal's proof of which campaign it is)."""
     sc = sample.scenario
     return {
         "campaign": campaign_name,
+        "fingerprint": fingerprint,
         "scenario": scenario_name,
         "run": int(sample.run),
         "controller": outcome["controller"],
@@ -241,27 +205,61 @@ def write_tables(df: pd.DataFrame, out_dir: str | Path) -> list[Path]:
 
 
 def read_results(path: str | Path) -> pd.DataFrame:
-    """The results table of a campaign directory (or a results.parquet / .csv file)."""
+    """The results table of a campaign directory (or a results.parquet / .csv / .jsonl file).
+
+    In a directory the first readable of ``results.parquet``, ``results.csv`` and
+    ``journal.jsonl`` is used; one that cannot be read is passed over with a
+    :class:`~omnifault.campaign.spec.CampaignWarning` naming it. Raises ``ValueError`` (one
+    line naming the file) when nothing can be read.
+    """
     p = Path(path)
     if p.is_dir():
-        for name in (RESULTS_PARQUET, RESULTS_CSV):
-            if (p / name).is_file():
-                return read_results(p / name)
-        if (p / JOURNAL).is_file():
-            recs = latest_records(Journal(p / JOURNAL).load())
-            return records_to_frame(recs)
-        raise ValueError(
-            f"{str(p)!r} holds no results ({RESULTS_PARQUET}, {RESULTS_CSV} or {JOURNAL})"
-        )
+        found = [p / n for n in (RESULTS_PARQUET, RESULTS_CSV, JOURNAL) if (p / n).is_file()]
+        if not found:
+            raise ValueError(
+                f"{str(p)!r} holds no results ({RESULTS_PARQUET}, {RESULTS_CSV} or {JOURNAL})"
+            )
+        problems: list[str] = []
+        for f in found:
+            try:
+                df = read_results(f)
+            except ValueError as err:
+                problems.append(str(err))
+                continue
+            if problems:
+                from omnifault.campaign.spec import CampaignWarning
+
+                warnings.warn(f"{'; '.join(problems)}; read {f.name} instead", CampaignWarning,
+                              stacklevel=2)
+            return df
+        raise ValueError("; ".join(problems))
     if not p.is_file():
         raise ValueError(f"results file {str(p)!r} does not exist")
-    if p.suffix == ".parquet":
-        return pd.read_parquet(p, engine="pyarrow")
-    if p.suffix == ".csv":
-        return pd.read_csv(p)
     if p.suffix == ".jsonl":
-        return records_to_frame(latest_records(Journal(p).load()))
-    raise ValueError(f"results file {str(p)!r}: expected .parquet, .csv or .jsonl")
+        return records_to_frame(latest_records(_journal_records(p)))
+    if p.suffix not in (".parquet", ".csv"):
+        raise ValueError(f"results file {str(p)!r}: expected .parquet, .csv or .jsonl")
+    from pyarrow import ArrowException
+
+    try:
+        df = pd.read_parquet(p, engine="pyarrow") if p.suffix == ".parquet" else pd.read_csv(p)
+    except (OSError, ValueError, ArrowException) as err:
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise ValueError(f"results file {str(p)!r} cannot be read: {reason}") from None
+    missing = [c for c in ("run", "controller") if c not in df.columns]
+    if missing and not df.empty:
+        raise ValueError(
+            f"results file {str(p)!r} is not a campaign results table (no "
+            f"{' or '.join(map(repr, missing))} column)"
+        )
+    return df
+
+
+def _journal_records(path: Path) -> list[dict[str, Any]]:
+    try:
+        return Journal(path).read().records
+    except OSError as err:
+        raise ValueError(f"{str(path)!r} cannot be read: {err.strerror or err}") from None
 
 
 def row_metrics(df: pd.DataFrame, run: int, controller: str) -> dict[str, Any] | None:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,11 +16,10 @@ from typing import Any
 import pandas as pd
 
 from omnifault.campaign.cluster import CONNECT_TIMEOUT_S
+from omnifault.campaign.directory import META, read_directory, resume_warnings
 from omnifault.campaign.executors import DaskExecutor, InlineExecutor, LocalExecutor
+from omnifault.campaign.journal import JOURNAL, Journal, SkippedLine
 from omnifault.campaign.results import (
-    JOURNAL,
-    META,
-    Journal,
     compare_metrics,
     latest_records,
     make_record,
@@ -26,7 +27,13 @@ from omnifault.campaign.results import (
     row_metrics,
     write_tables,
 )
-from omnifault.campaign.spec import Campaign, CampaignError, RunSample
+from omnifault.campaign.spec import (
+    SCHEDULER_ADDRESS,
+    Campaign,
+    CampaignError,
+    CampaignWarning,
+    RunSample,
+)
 from omnifault.campaign.worker import RunFn, execute_task
 
 
@@ -48,6 +55,12 @@ class CampaignOutcome:
         Where the rows ran.
     wall_time_s : float
     files : list of Path
+    skipped_lines : list of SkippedLine
+        Damaged lines of ``journal.jsonl`` that were skipped (line number and why); the rows
+        they held, if any, were run again.
+    warnings : list of str
+        What was repaired or passed over (each also given as a
+        :class:`~omnifault.campaign.spec.CampaignWarning`).
     """
 
     out_dir: Path
@@ -59,6 +72,34 @@ class CampaignOutcome:
     executor: str
     wall_time_s: float
     files: list[Path] = field(default_factory=list)
+    skipped_lines: list[SkippedLine] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+def _check_count(name: str, value: Any, minimum: int) -> None:
+    if value is not None and (
+        isinstance(value, bool) or not isinstance(value, int) or value < minimum
+    ):
+        raise CampaignError(f"{name} must be an integer >= {minimum}, got {value!r}")
+
+
+def _check_seconds(name: str, value: Any, allow_zero: bool = False) -> None:
+    ok = (not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+          and (value >= 0 if allow_zero else value > 0))
+    if not ok:
+        raise CampaignError(
+            f"{name} must be a number of seconds {'>= 0' if allow_zero else '> 0'}, "
+            f"got {value!r}"
+        )
+
+
+def _check_format(fmt: str) -> None:
+    from omnifault.viz.plots import check_format
+
+    try:
+        check_format(fmt)
+    except ValueError as err:
+        raise CampaignError(f"figure format: {err}") from None
 
 
 def make_executor(
@@ -69,27 +110,35 @@ def make_executor(
     run_fn: RunFn | None = None,
     connect_timeout_s: float = CONNECT_TIMEOUT_S,
 ) -> Any:
-    """The executor the arguments (then the campaign file) ask for.
+    """The executor the arguments (then the campaign file) ask for; connects to nothing.
 
     ``dask_local`` starts a ``LocalCluster`` with that many worker processes; ``scheduler``
     connects to a running cluster (giving up after ``connect_timeout_s``) with the security of
-    Dask's configuration; ``executor: dask`` in the file uses its ``scheduler``; otherwise
-    ``workers`` local processes (default: the file's ``workers``, else one per CPU; ``0`` runs
-    in this process).
+    Dask's configuration; ``workers`` local processes (``0`` runs in this process); without
+    any of them, the file's ``executor`` (``dask`` with its ``scheduler``), else its
+    ``workers``, else one process per CPU. Every argument is checked here
+    (:class:`CampaignError`), before anything is started or written.
     """
     spec = campaign.spec
-    if scheduler is not None and dask_local is not None:
-        raise CampaignError("give either --scheduler or --dask-local, not both")
+    given = [n for n, v in (("workers", workers), ("scheduler", scheduler),
+                            ("dask_local", dask_local)) if v is not None]
+    if len(given) > 1:
+        raise CampaignError(
+            f"give only one of workers, scheduler and dask_local, got {' and '.join(given)}"
+        )
+    _check_count("workers", workers, 0)
+    _check_count("dask_local", dask_local, 1)
+    _check_seconds("connect_timeout_s", connect_timeout_s)
     if dask_local is not None:
         return DaskExecutor(local_workers=dask_local, run_fn=run_fn)
-    if scheduler is not None or spec.executor == "dask":
+    if scheduler is not None or (workers is None and spec.executor == "dask"):
         address = scheduler or spec.scheduler
         if address is None:
             raise CampaignError(
                 f"{campaign.source}: executor is dask but no scheduler address is given "
                 "(scheduler: tls://HOST:PORT in the file, --scheduler, or --dask-local N)"
             )
-        if not address.startswith(("tcp://", "tls://", "ws://", "wss://", "ucx://", "inproc://")):
+        if not SCHEDULER_ADDRESS.match(address):
             raise CampaignError(
                 f"scheduler must be an address like tls://HOST:PORT or tcp://HOST:PORT, "
                 f"got {address!r}"
@@ -98,45 +147,44 @@ def make_executor(
     n = workers if workers is not None else spec.workers
     if n is None:
         n = os.cpu_count() or 1
-    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-        raise CampaignError(f"workers must be an integer >= 0, got {n!r}")
     if n == 0:
         return InlineExecutor(run_fn=run_fn)
     return LocalExecutor(n, run_fn=run_fn)
 
 
-def _check_meta(campaign: Campaign, out: Path) -> dict[str, Any]:
-    """``campaign.json`` for ``out``; refuses a directory of another campaign. Writes nothing."""
-    meta_path = out / META
-    fp = campaign.fingerprint()
-    if meta_path.is_file():
-        try:
-            old = json.loads(meta_path.read_text())
-        except json.JSONDecodeError:
-            old = {}
-        if old.get("fingerprint") not in (None, fp):
-            raise CampaignError(
-                f"{str(out)!r} holds rows of another campaign ({old.get('name')!r}, fingerprint "
-                f"{old.get('fingerprint')}; this one is {fp}): use another --out directory"
-            )
-    elif (out / JOURNAL).is_file():
-        raise CampaignError(f"{str(out)!r} has a {JOURNAL} but no {META}; use another --out")
+def _write_meta(out: Path, campaign: Campaign) -> None:
     meta = {
         "name": campaign.name,
         "source": campaign.source,
-        "fingerprint": fp,
+        "fingerprint": campaign.fingerprint(),
         "runs": campaign.spec.runs,
         "controllers": campaign.controllers,
         "campaign": campaign.spec.to_file_dict(),
         "base_scenario": campaign.base,
     }
-    return meta
-
-
-def _write_meta(out: Path, meta: dict[str, Any]) -> None:
     tmp = out / f".{META}.tmp"
     tmp.write_text(json.dumps(meta, indent=2) + "\n")
     os.replace(tmp, out / META)
+
+
+def _out_dir(out_dir: str | Path) -> Path:
+    """The absolute output directory; refuses a path that cannot be one. Writes nothing."""
+    if not str(out_dir).strip():
+        raise CampaignError("the output directory (--out) must not be empty")
+    # absolute: nothing a worker thread does to the working directory can move the output
+    out = Path(out_dir).resolve()
+    for p in (out, *out.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise CampaignError(
+                    f"output directory {str(out)!r}: {str(p)!r} is a file, not a directory"
+                )
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise CampaignError(
+                    f"output directory {str(out)!r}: {str(p)!r} is not writable"
+                )
+            break
+    return out
 
 
 @contextlib.contextmanager
@@ -151,6 +199,25 @@ def _connected(executor: Any) -> Iterator[None]:
         yield
     finally:
         executor.close()
+
+
+@dataclass
+class _Counts:
+    """What the progress bar shows: every finished row, resumed ones included."""
+
+    new: int = 0
+    errors: int = 0
+    not_completed: int = 0
+    redraws_by_run: dict[int, int] = field(default_factory=dict)
+
+    def add(self, rec: dict[str, Any]) -> None:
+        self.errors += rec["status"] == "error"
+        self.not_completed += rec["status"] not in ("completed", "error")
+        self.redraws_by_run.setdefault(int(rec["run"]), int(rec.get("redraws") or 0))
+
+    def postfix(self) -> dict[str, int]:
+        return {"errors": self.errors, "not_completed": self.not_completed,
+                "redraws": sum(self.redraws_by_run.values())}
 
 
 def run_campaign(
@@ -178,6 +245,13 @@ def run_campaign(
     results tables are rewritten every ``checkpoint_s`` seconds and whenever the campaign stops
     (also on Ctrl-C, which re-raises ``KeyboardInterrupt`` after saving).
 
+    Every argument is checked, and ``out_dir`` is checked to hold nothing but this campaign
+    (:mod:`omnifault.campaign.directory`), before anything is written: a refusal
+    (:class:`CampaignError`, one line) leaves no file behind. Damaged journal lines are
+    skipped (their rows run again) and a damaged ``campaign.json`` of this campaign is rebuilt,
+    each with a :class:`~omnifault.campaign.spec.CampaignWarning` (also in
+    :attr:`CampaignOutcome.warnings`).
+
     Parameters
     ----------
     campaign : Campaign
@@ -202,103 +276,132 @@ def run_campaign(
     t0 = time.perf_counter()
     if runs is not None:
         campaign = campaign.with_runs(runs)
-    # absolute: nothing a worker thread does to the working directory can move the output
-    out = Path(out_dir).resolve()
-    meta = _check_meta(campaign, out)
+    if report and figures:
+        _check_format(fmt)
+    _check_seconds("checkpoint_s", checkpoint_s, allow_zero=True)
+    out = _out_dir(out_dir)
     if executor is None:
         executor = make_executor(campaign, workers, scheduler, dask_local, run_fn,
                                  connect_timeout_s)
+    state = read_directory(out)
+    notes = resume_warnings(campaign, state)
     # the cluster first: a refused or unreachable scheduler leaves no directory behind
     with _connected(executor):
-        out.mkdir(parents=True, exist_ok=True)
-        _write_meta(out, meta)
-        spec = campaign.spec
-        controllers = campaign.controllers
-        scenario_name = str(campaign.base.get("name"))
-        journal = Journal(out / JOURNAL)
-        records = journal.load()
-        done = {
-            (r["run"], r["controller"])
-            for r in latest_records(records, spec.runs)
-            if not (retry_errors and r["status"] == "error")
-        }
-        total = spec.runs * len(controllers)
-        resumed = len(done)
-        pending: dict[tuple[int, str], RunSample] = {}
-        counts = {"new": 0, "errors": 0, "failed": 0, "redraws": 0}
-        bar = _progress(progress, total, resumed, campaign.name)
-        last_checkpoint = time.monotonic()
-
-        def emit(rec: dict[str, Any]) -> None:
-            nonlocal last_checkpoint
-            journal.append(rec)
-            records.append(rec)
-            counts["new"] += 1
-            counts["errors"] += rec["status"] == "error"
-            counts["failed"] += rec["status"] not in ("completed", "error")
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(errors=counts["errors"], not_completed=counts["failed"],
-                                redraws=counts["redraws"], refresh=False)
-            if time.monotonic() - last_checkpoint >= checkpoint_s:
-                write_tables(records_to_frame(latest_records(records, spec.runs), controllers), out)
-                last_checkpoint = time.monotonic()
-
-        def tasks() -> Iterator[dict[str, Any]]:
-            for run in range(spec.runs):
-                todo = [c for c in controllers if (run, c) not in done]
-                if not todo:
-                    continue
-                sample = campaign.sample(run)
-                counts["redraws"] += sample.redraws
-                for c in todo:
-                    if sample.scenario is None:
-                        outcome = {"controller": c, "status": "error", "error": sample.error}
-                        emit(make_record(campaign.name, scenario_name, sample, outcome))
-                        continue
-                    pending[(run, c)] = sample
-                    yield {
-                        "run": run, "controller": c, "seed": sample.seed,
-                        "scenario": sample.scenario,
-                        "path_points": spec.path_points if spec.store_paths else 0,
-                    }
-
-        interrupted = False
-        files: list[Path] = []
         try:
-            for outcome in executor.imap(tasks()):
-                sample = pending.pop((outcome["run"], outcome["controller"]))
-                emit(make_record(campaign.name, scenario_name, sample, outcome))
-        except KeyboardInterrupt:
-            interrupted = True
-            raise
-        finally:
-            journal.close()
-            if bar is not None:
-                bar.close()
-            df = records_to_frame(latest_records(records, spec.runs), controllers)
-            files += write_tables(df, out)
+            out.mkdir(parents=True, exist_ok=True)
+            _write_meta(out, campaign)
+        except OSError as err:
+            raise CampaignError(
+                f"cannot write to the output directory {str(out)!r}: {err.strerror or err}"
+            ) from None
+        for note in notes:
+            warnings.warn(note, CampaignWarning, stacklevel=2)
+        journal = Journal(out / JOURNAL)
+        journal.repair(state.journal)
+        df, counts, resumed, files = _execute(
+            campaign, out, executor, journal, state.journal.records, progress=progress,
+            retry_errors=retry_errors, checkpoint_s=checkpoint_s,
+        )
     summary = None
     if report:
         from omnifault.campaign.summary import write_report
 
         summary, report_files = write_report(
-            df, out, figures=figures, fmt=fmt, campaign=campaign.name
+            df, out, figures=figures, fmt=fmt, campaign=campaign.name,
+            skipped_lines=state.journal.skipped,
         )
         files += report_files
     return CampaignOutcome(
-        out_dir=out, results=df, summary=summary, new_rows=counts["new"], resumed_rows=resumed,
-        interrupted=interrupted, executor=executor.description,
+        out_dir=out, results=df, summary=summary, new_rows=counts.new, resumed_rows=resumed,
+        interrupted=False, executor=executor.description,
         wall_time_s=time.perf_counter() - t0, files=files,
+        skipped_lines=list(state.journal.skipped), warnings=notes,
     )
 
 
-def _progress(enabled: bool, total: int, initial: int, name: str) -> Any:
+def _execute(
+    campaign: Campaign,
+    out: Path,
+    executor: Any,
+    journal: Journal,
+    records: list[dict[str, Any]],
+    *,
+    progress: bool,
+    retry_errors: bool,
+    checkpoint_s: float,
+) -> tuple[pd.DataFrame, _Counts, int, list[Path]]:
+    """Run every row not in ``records`` yet; the table, the counts, resumed rows, files."""
+    spec = campaign.spec
+    controllers = campaign.controllers
+    scenario_name = str(campaign.base.get("name"))
+    fingerprint = campaign.fingerprint()
+    counts = _Counts()
+    done: set[tuple[int, str]] = set()
+    for r in latest_records(records, spec.runs):
+        if not (retry_errors and r["status"] == "error"):
+            done.add((r["run"], r["controller"]))
+            counts.add(r)
+    total = spec.runs * len(controllers)
+    resumed = len(done)
+    pending: dict[tuple[int, str], RunSample] = {}
+    bar = _progress(progress, total, resumed, campaign.name, counts.postfix())
+    last_checkpoint = time.monotonic()
+
+    def emit(rec: dict[str, Any]) -> None:
+        nonlocal last_checkpoint
+        journal.append(rec)
+        records.append(rec)
+        counts.new += 1
+        counts.add(rec)
+        if bar is not None:
+            bar.set_postfix(counts.postfix(), refresh=False)
+            bar.update(1)
+        if time.monotonic() - last_checkpoint >= checkpoint_s:
+            write_tables(records_to_frame(latest_records(records, spec.runs), controllers), out)
+            last_checkpoint = time.monotonic()
+
+    def tasks() -> Iterator[dict[str, Any]]:
+        for run in range(spec.runs):
+            todo = [c for c in controllers if (run, c) not in done]
+            if not todo:
+                continue
+            sample = campaign.sample(run)
+            counts.redraws_by_run[run] = sample.redraws
+            for c in todo:
+                if sample.scenario is None:
+                    outcome = {"controller": c, "status": "error", "error": sample.error}
+                    emit(make_record(campaign.name, scenario_name, sample, outcome, fingerprint))
+                    continue
+                pending[(run, c)] = sample
+                yield {
+                    "run": run, "controller": c, "seed": sample.seed,
+                    "scenario": sample.scenario,
+                    "path_points": spec.path_points if spec.store_paths else 0,
+                }
+
+    files: list[Path] = []
+    try:
+        for outcome in executor.imap(tasks()):
+            sample = pending.pop((outcome["run"], outcome["controller"]))
+            emit(make_record(campaign.name, scenario_name, sample, outcome, fingerprint))
+    finally:
+        journal.close()
+        if bar is not None:
+            bar.set_postfix(counts.postfix(), refresh=False)
+            bar.close()
+        df = records_to_frame(latest_records(records, spec.runs), controllers)
+        files += write_tables(df, out)
+    return df, counts, resumed, files
+
+
+def _progress(enabled: bool, total: int, initial: int, name: str,
+              postfix: dict[str, int]) -> Any:
     if not enabled:
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, desc=name, unit="mission", dynamic_ncols=True)
+    return tqdm(total=total, initial=initial, desc=name, unit="mission", dynamic_ncols=True,
+                postfix=postfix)
 
 
 def parse_run_id(run_id: str | int) -> tuple[int, str | None]:
@@ -314,6 +417,30 @@ def parse_run_id(run_id: str | int) -> tuple[int, str | None]:
     if run < 0:
         raise CampaignError(f"run id must be >= 0, got {run}")
     return run, (ctrl or None)
+
+
+def _comparison_table(campaign: Campaign, compare_with: str | Path | pd.DataFrame) -> pd.DataFrame:
+    """The results table to check a replay against; refuses one of another campaign."""
+    from omnifault.campaign.directory import held_campaign, other_campaign
+    from omnifault.campaign.results import read_results
+
+    if isinstance(compare_with, pd.DataFrame):
+        table, where = compare_with, "the results table"
+    else:
+        p = Path(compare_with)
+        where = str(p)
+        if p.is_dir():
+            name, fp = held_campaign(read_directory(p))
+            if fp is not None and fp != campaign.fingerprint():
+                raise CampaignError(other_campaign(where, name, fp, campaign))
+        try:
+            table = read_results(p)
+        except ValueError as err:
+            raise CampaignError(str(err)) from None
+    names = set(table["campaign"].dropna().astype(str)) if "campaign" in table.columns else set()
+    if names and campaign.name not in names:
+        raise CampaignError(other_campaign(where, sorted(names)[0], None, campaign))
+    return table
 
 
 @dataclass
@@ -339,6 +466,7 @@ def replay(
     run_fn: RunFn | None = None,
     compare_with: str | Path | pd.DataFrame | None = None,
     figures: bool = False,
+    fmt: str = "png",
 ) -> list[ReplayResult]:
     """Re-run one campaign row alone (in this process) from its seed.
 
@@ -347,7 +475,9 @@ def replay(
     controller) or ``out_dir/<controller>/``, and ``replay.json`` with the sampled parameters.
     With ``compare_with`` (a campaign directory or results table) each replay is compared with
     the campaign's ``metrics.json`` for that row; wall-clock timings are left out of the check
-    (:data:`~omnifault.campaign.results.MEASURED_METRICS`).
+    (:data:`~omnifault.campaign.results.MEASURED_METRICS`). A ``compare_with`` of another
+    campaign is refused (:class:`CampaignError`: ``DIR holds campaign X, not Y``) before
+    anything runs or is written.
     """
     run, only = parse_run_id(run_id)
     if run >= campaign.spec.runs:
@@ -362,13 +492,11 @@ def replay(
     controllers = [only] if only else campaign.controllers
     table = None
     if compare_with is not None:
-        from omnifault.campaign.results import read_results
-
-        table = compare_with if isinstance(compare_with, pd.DataFrame) else read_results(
-            compare_with
-        )
+        table = _comparison_table(campaign, compare_with)
+    if figures:
+        _check_format(fmt)
+    out = _out_dir(out_dir)
     sample = campaign.sample(run)
-    out = Path(out_dir).resolve()
     results = []
     for c in controllers:
         target = out if len(controllers) == 1 else out / c
@@ -388,7 +516,7 @@ def replay(
                     if figures:
                         from omnifault.viz import save_figures
 
-                        save_figures(res, target)
+                        save_figures(res, target, fmt=fmt)
                     metrics = res.metrics.to_dict()
             else:
                 outcome = execute_task(
