@@ -214,3 +214,56 @@ def test_plot_functions_take_axes_and_refuse_bad_input():
     with pytest.raises(ValueError, match="fmt"):
         save_campaign_figures(df, "/tmp", fmt="bmp")
     assert math.isfinite(float(np.nanmax(df["detection_delay_s"])))
+
+
+def _two_faults(second_s: float) -> str:
+    return json.dumps([{"wheel": 3, "time_s": 8.0, "kind": "locked"},
+                       {"wheel": 1, "time_s": second_s, "kind": "locked"}])
+
+
+def test_second_faults_are_counted_and_said(tmp_path):
+    one = json.dumps([{"wheel": 3, "time_s": 8.0, "kind": "locked"}])
+    df = pd.DataFrame({
+        "run": [0, 1, 2, 3, 4], "controller": ["fault-aware"] * 5,
+        "status": ["uncontrollable", "timeout", "completed", "uncontrollable", "error"],
+        "n_faults": [2, 2, 2, 1, 2],
+        "faults_json": [_two_faults(16.0), _two_faults(30.0), _two_faults(16.0), one,
+                        _two_faults(16.0)],
+        "fault_wheel": [3] * 5, "fault_time_s": [8.0] * 5,
+        "time_to_goal_s": [NAN, NAN, 40.0, NAN, NAN],
+        "solver_steps": [200, 200, 400, 100, 0], "dt": [0.1] * 5,
+        "detection_detected": [True] * 4 + [None],
+    })
+    d = summarize(df)["per_controller"]["fault-aware"]["detection"]
+    # run 1's second fault (30 s) comes after its end (20 s); run 4 is an error row
+    assert (d["second_fault_rows"], d["second_fault_uncontrollable"]) == (2, 1)
+    summary, _ = write_report(df, tmp_path, figures=False)
+    text = (tmp_path / "report.md").read_text()
+    assert "| rows with a second fault (stopped uncontrollable) | 2 (1) |" in text
+    assert "2 rows had a second fault. Detection, delays and isolation are of each row's first " \
+           "fault only" in text
+    from omnifault.cli import _campaign_lines
+
+    assert "second fault in 2 rows (1 stopped uncontrollable" in _campaign_lines(summary)[0]
+    # a campaign with one fault per row says nothing of second faults
+    plain = summarize(hand_table())
+    assert plain["per_controller"]["unaware"]["detection"]["second_fault_rows"] == 0
+    assert "second fault" not in render_report(plain)
+    assert "second fault" not in "".join(_campaign_lines(plain))
+
+
+def test_second_faults_of_a_double_fault_campaign(tmp_path):
+    from omnifault.campaign import campaign_from_dict, run_campaign
+    from omnifault.campaign.synthetic import synthetic_run
+
+    c = campaign_from_dict({"name": "two", "scenario": "double-fault", "runs": 6, "seed": 2,
+                            "controllers": ["fault-aware", "oracle"],
+                            "vary": {"faults[0].time": {"uniform": [5.0, 10.0]}}})
+    res = run_campaign(c, tmp_path, workers=0, run_fn=synthetic_run, progress=False,
+                       figures=False)
+    for ctrl, s in res.summary["per_controller"].items():
+        rows = res.results[res.results["controller"] == ctrl]
+        # synthetic runs last at least 24 s: the second fault (16 s) always strikes
+        assert s["detection"]["second_fault_rows"] == len(rows)
+        assert s["detection"]["second_fault_uncontrollable"] == int(
+            (rows["status"] == "uncontrollable").sum())

@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import typer
+from typer.core import TyperCommand
 
 from omnifault.campaign.cluster import CONNECT_TIMEOUT_S
+
+#: Figure formats of ``omnifault campaign`` and ``omnifault report`` (those of omnifault.viz).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 app = typer.Typer(
     name="omnifault",
@@ -349,7 +356,28 @@ def scenario_show_cmd(name: str = typer.Argument(..., help="Built-in name or YAM
     typer.echo(text.rstrip())
 
 
-# --- campaign: omnifault campaign / report -----------------------------------------------
+# --- campaign: omnifault campaign / campaigns / report ------------------------------------
+
+
+#: Click's ``UsageError`` (bad values, unknown and missing options): the base of the
+#: ``BadParameter`` that Typer exports.
+_USAGE_ERROR: type[Exception] = typer.BadParameter.__mro__[1]
+
+
+class OneLineUsage(TyperCommand):
+    """A command whose usage errors (a bad option value, an unknown or missing option) are
+    one ``error:`` line and exit code 2, like every other refusal of the command."""
+
+    def make_context(self, info_name: str | None, args: list[str], parent: Any = None,
+                     **extra: Any) -> Any:
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except _USAGE_ERROR as err:
+            if type(err).__name__ == "NoArgsIsHelpError":
+                raise
+            message = " ".join(err.format_message().split()).rstrip(".")  # type: ignore[attr-defined]
+            fail(f"{message} (see omnifault {info_name} --help)")
+            raise  # pragma: no cover - fail() exits
 
 
 def _campaign_lines(summary: dict) -> list[str]:
@@ -361,22 +389,84 @@ def _campaign_lines(summary: dict) -> list[str]:
             f"{100 * succ['rate']:5.1f} % [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
             if succ.get("rate") is not None and ci else "    – "
         )
-        delay = s["detection"]["delay_s"]
+        det = s["detection"]
+        delay = det["delay_s"]
         med = f"{delay['median']:.2f} s" if delay.get("median") is not None else "–"
+        second = det.get("second_fault_rows") or 0
+        multi = (
+            f"  second fault in {second} rows ({det.get('second_fault_uncontrollable', 0)} "
+            "stopped uncontrollable; detections are of the first)" if second else ""
+        )
         lines.append(
             f"  {name:<12} success {rate} ({succ['k']}/{succ['n']})  detection delay median "
-            f"{med}  collisions {s['collisions']['k']}  errors {s['errors']}"
+            f"{med}  collisions {s['collisions']['k']}  errors {s['errors']}{multi}"
         )
     return lines
 
 
 def _show_warning(message: Warning | str, *_: Any, **__: Any) -> None:
-    typer.secho(f"warning: {message}", fg=typer.colors.YELLOW, err=True)
+    typer.secho(f"warning: {' '.join(str(message).split())}", fg=typer.colors.YELLOW, err=True)
 
 
-@app.command("campaign")
+@contextlib.contextmanager
+def _one_line_warnings() -> Iterator[None]:
+    """Warnings (a plain tcp:// scheduler, a skipped journal line) as one line each."""
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        yield
+
+
+def _check_campaign_options(
+    replay_id: str | None, compare: str | None, fmt: str, **options: Any
+) -> None:
+    """Refuse, before anything is read or written, options that do not go together."""
+    if fmt not in FIGURE_FORMATS:
+        fail(f"--format must be {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
+    if compare is not None and replay_id is None:
+        fail("--compare DIR needs --replay RUN_ID (it names the campaign directory whose row "
+             "the replayed run is checked against)")
+    if replay_id is not None:
+        for name, value in options.items():
+            if value not in (None, False):
+                fail(f"--replay runs one row in this process: {name} does not apply")
+
+
+def _replay(campaign: Any, replay_id: str, out: str, compare: str | None, figures: bool,
+            fmt: str) -> None:
+    from omnifault.campaign import replay
+
+    results = replay(campaign, replay_id, out, compare_with=compare, figures=figures, fmt=fmt)
+    bad = False
+    for r in results:
+        status = (r.metrics or {}).get("status", "error")
+        typer.echo(
+            f"run {r.run} {r.controller}: seed {r.seed}, {status}"
+            + (f" ({r.error})" if r.error else "") + f" -> {r.out_dir}"
+        )
+        if r.differences is not None:
+            if r.differences:
+                bad = True
+                typer.echo("  differs from the campaign row: " + "; ".join(r.differences))
+            else:
+                typer.echo("  identical to the campaign row (wall-clock timings aside)")
+    if bad:
+        raise typer.Exit(1)
+
+
+def _saved_rows(out: str) -> int:
+    from omnifault.campaign.results import JOURNAL, Journal, latest_records
+
+    try:
+        return len(latest_records(Journal(Path(out) / JOURNAL).read().records))
+    except OSError:
+        return 0
+
+
+@app.command("campaign", cls=OneLineUsage)
 def campaign_command(
-    file: str = typer.Argument(..., help="Campaign YAML file, or a built-in campaign name."),
+    file: str = typer.Argument(
+        ..., metavar="FILE",
+        help="Campaign YAML file, or a built-in campaign name (omnifault campaigns)."),
     out: str = typer.Option(..., "--out", "-o", help="Output directory (resumes if it exists)."),
     workers: int | None = typer.Option(
         None, "--workers", "-w", help="Local worker processes (default: one per CPU; 0: here)."
@@ -386,12 +476,13 @@ def campaign_command(
         help="Run on a Dask cluster: scheduler address tls://HOST:PORT (TLS settings from the "
         "Dask configuration), or tcp://HOST:PORT on a trusted network.",
     ),
-    connect_timeout: float = typer.Option(
-        CONNECT_TIMEOUT_S, "--connect-timeout", metavar="SECONDS",
-        help="With --scheduler: give up connecting after this many seconds.",
+    connect_timeout: float | None = typer.Option(
+        None, "--connect-timeout", metavar="SECONDS",
+        help=f"With a Dask scheduler: give up connecting after this many seconds "
+        f"(default {CONNECT_TIMEOUT_S:g}).",
     ),
     dask_local: int | None = typer.Option(
-        None, "--dask-local", help="Start a Dask LocalCluster with N worker processes."
+        None, "--dask-local", metavar="N", help="Start a Dask LocalCluster with N worker processes."
     ),
     runs: int | None = typer.Option(None, "--runs", help="Override the file's number of runs."),
     replay_id: str | None = typer.Option(
@@ -399,7 +490,8 @@ def campaign_command(
         help="Re-run one row alone: RUN (every controller) or RUN:CONTROLLER.",
     ),
     compare: str | None = typer.Option(
-        None, "--compare", help="With --replay: campaign directory whose row to check against."
+        None, "--compare", metavar="DIR",
+        help="With --replay: campaign directory whose row to check against.",
     ),
     retry_errors: bool = typer.Option(False, "--retry-errors", help="Re-run rows with errors."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
@@ -407,57 +499,37 @@ def campaign_command(
     fmt: str = typer.Option("png", "--format", help="Figure format: png, svg or pdf."),
 ) -> None:
     """Run a Monte Carlo fault-injection campaign (or replay one of its rows)."""
-    import warnings
-    from pathlib import Path
-
-    from omnifault.campaign import CampaignError, load_campaign, replay, run_campaign
+    from omnifault.campaign import CampaignError, load_campaign, run_campaign
     from omnifault.config import ScenarioError
 
-    if fmt not in ("png", "svg", "pdf"):
-        fail(f"--format must be png, svg or pdf, got {fmt!r}")
+    _check_campaign_options(
+        replay_id, compare, fmt, **{"--workers": workers, "--scheduler": scheduler,
+                                    "--dask-local": dask_local, "--retry-errors": retry_errors,
+                                    "--connect-timeout": connect_timeout},
+    )
     try:
         campaign = load_campaign(file)
         if runs is not None:
             campaign = campaign.with_runs(runs)
         if replay_id is not None:
-            results = replay(campaign, replay_id, out, compare_with=compare,
-                             figures=not no_plots)
-            bad = False
-            for r in results:
-                status = (r.metrics or {}).get("status", "error")
-                typer.echo(
-                    f"run {r.run} {r.controller}: seed {r.seed}, {status}"
-                    + (f" ({r.error})" if r.error else "") + f" -> {r.out_dir}"
-                )
-                if r.differences is not None:
-                    if r.differences:
-                        bad = True
-                        typer.echo("  differs from the campaign row: " + "; ".join(r.differences))
-                    else:
-                        typer.echo("  identical to the campaign row (wall-clock timings aside)")
-            if bad:
-                raise typer.Exit(1)
+            _replay(campaign, replay_id, out, compare, figures=not no_plots, fmt=fmt)
             return
-        with warnings.catch_warnings():
-            # one line each (e.g. a plain tcp:// scheduler off this machine), not Python's two
-            warnings.showwarning = _show_warning
+        with _one_line_warnings():
             outcome = run_campaign(
                 campaign, out, workers=workers, scheduler=scheduler, dask_local=dask_local,
-                connect_timeout_s=connect_timeout, progress=not no_progress,
-                retry_errors=retry_errors, figures=not no_plots, fmt=fmt,
+                connect_timeout_s=CONNECT_TIMEOUT_S if connect_timeout is None
+                else connect_timeout,
+                progress=not no_progress, retry_errors=retry_errors, figures=not no_plots,
+                fmt=fmt,
             )
     except KeyboardInterrupt:
-        from omnifault.campaign.results import JOURNAL
-
-        journal = Path(out) / JOURNAL
-        n = journal.read_bytes().count(b"\n") if journal.is_file() else 0
         typer.secho(
-            f"interrupted: {n} finished rows are saved in {out}; run the same command again to "
-            "resume", fg=typer.colors.YELLOW, err=True,
+            f"interrupted: {_saved_rows(out)} finished rows are saved in {out}; run the same "
+            "command again to resume", fg=typer.colors.YELLOW, err=True,
         )
         raise typer.Exit(130) from None
     except (CampaignError, ScenarioError, ValueError) as err:
-        fail(str(err))
+        fail(" ".join(str(err).split()))
         return
     s = outcome.summary or {}
     typer.echo(
@@ -470,21 +542,67 @@ def campaign_command(
     typer.echo(f"results: {Path(out) / 'results.parquet'}, report: {Path(out) / 'report.md'}")
 
 
-@app.command("report")
+@app.command("campaigns")
+def campaigns_command() -> None:
+    """List the built-in campaign files (run one with: omnifault campaign NAME --out DIR)."""
+    from omnifault.campaign import describe_campaigns
+
+    for name, desc in describe_campaigns().items():
+        typer.echo(f"{name:24s} {desc}")
+
+
+@contextlib.contextmanager
+def _report_progress(enabled: bool, label: str) -> Iterator[Any]:
+    """A spinner and a bar over the report's steps on stderr while it works (``None`` when
+    disabled or when stderr is not an interactive terminal)."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    if not enabled or not console.is_interactive:
+        yield None
+        return
+    from rich.markup import escape
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        SpinnerColumn,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    columns = (SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
+               MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task(escape(label), total=None)
+
+        def update(step: str, done: int, total: int) -> None:
+            bar.update(task, description=escape(f"{label}: {step}"), completed=done, total=total)
+
+        yield update
+
+
+@app.command("report", cls=OneLineUsage)
 def report_command(
-    directory: str = typer.Argument(..., help="Campaign directory (or a results file)."),
+    directory: str = typer.Argument(
+        ..., metavar="DIR", help="Campaign directory (or a results file)."),
     no_plots: bool = typer.Option(False, "--no-plots", help="No figures."),
     fmt: str = typer.Option("png", "--format", help="Figure format: png, svg or pdf."),
+    no_progress: bool = typer.Option(False, "--no-progress", help="No progress display."),
 ) -> None:
     """Rebuild a campaign's summary.json, report.md and figures from its results file."""
     from omnifault.campaign import build_report
 
-    if fmt not in ("png", "svg", "pdf"):
-        fail(f"--format must be png, svg or pdf, got {fmt!r}")
+    if fmt not in FIGURE_FORMATS:
+        fail(f"--format must be {', '.join(FIGURE_FORMATS)}, got {fmt!r}")
     try:
-        summary, files = build_report(directory, figures=not no_plots, fmt=fmt)
-    except ValueError as err:
-        fail(str(err))
+        with _one_line_warnings(), _report_progress(
+            not no_progress, f"report {Path(directory).name}"
+        ) as progress:
+            summary, files = build_report(directory, figures=not no_plots, fmt=fmt,
+                                          progress=progress)
+    except (ValueError, OSError) as err:
+        fail(" ".join(str(err).split()))
         return
     typer.echo(f"{summary.get('campaign')}: {summary['rows']} rows, {summary['runs']} runs")
     for line in _campaign_lines(summary):
