@@ -1,0 +1,3 @@
+# an unclosed flow sequence
+name: [bad
+scenario: paper

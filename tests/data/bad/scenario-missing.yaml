@@ -1,0 +1,4 @@
+# the scenario file does not exist beside this file
+name: bad
+scenario: nowhere.yaml
+runs: 3

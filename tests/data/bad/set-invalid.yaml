@@ -1,0 +1,6 @@
+# set makes the scenario invalid
+name: bad
+scenario: paper
+runs: 3
+set:
+  duration: -1.0

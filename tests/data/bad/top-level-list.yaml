@@ -1,0 +1,3 @@
+# a campaign file is a mapping, not a list
+- name: bad
+- scenario: paper
