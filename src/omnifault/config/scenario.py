@@ -1,23 +1,7 @@
 """The scenario model (pydantic; unknown fields, NaN, infinities and coercions are refused).
 
-A scenario is a YAML mapping whose field names are the public format::
-
-    name: paper
-    robot: {wheel_radius: 0.05, body_radius: 0.20, wheel_angles_deg: [0, 120, 240],
-            max_wheel_speed: 20.0, footprint_radius: 0.25}
-    dt: 0.1
-    duration: 60.0
-    start: [0.0, 0.0, 0.0]
-    waypoints: [[2, 0], [4, 2], [2, 4], [0, 4], [0, 2]]
-    waypoint_tolerance: 0.10
-    obstacles: [{x: 2.0, y: 2.0, radius: 0.4}]
-    faults: [{wheel: 3, time: 10.0, kind: locked}]
-    noise: {pose_std: [0.01, 0.01, 0.01], wheel_std: 0.05, seed: 0}
-    controller: {...}   # omnifault.control.NMPCSettings
-    estimator: {...}    # omnifault.estimation.DetectorSettings
-    plant: kinematic    # or {type: mujoco, ...}
-
-Use :func:`load_scenario` (a built-in name or a path) and :func:`list_scenarios`.
+The file format is documented in :mod:`omnifault.config` and the README ("Scenario files");
+the limits below keep a scenario's cost bounded and known before it runs.
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from omnifault.model import Fault, Obstacle, RobotParams
 from omnifault.sim.metrics import MissionMetrics
 from omnifault.sim.mission import Mission
+from omnifault.sim.trace import Trace
 
 FloatArray = NDArray[np.float64]
 
@@ -41,11 +42,10 @@ def without_timings(metrics: dict[str, Any] | MissionMetrics) -> dict[str, Any]:
 
 
 @dataclass
-class SimResult:
-    """Everything one run produced.
-
-    Arrays have one row per control step ``k = 0..K-1``; row ``k`` holds the state at the start
-    of the step (``t[k]``), the command applied over it and what the estimator and solver did.
+class SimResult(Trace):
+    """Everything one run produced: its :class:`~omnifault.sim.trace.Trace` (the arrays with
+    one row per control step ``k = 0..K-1``; row ``k`` holds the state at the start of the step,
+    ``t[k]``, the command applied over it and what the estimator and solver did) and:
 
     Attributes
     ----------
@@ -53,21 +53,9 @@ class SimResult:
         What was run (the controller's model of the robot, waypoints, obstacles, true faults).
     controller, seed, status
         Identification and outcome (``completed | timeout | uncontrollable | collision``).
-    t : (K,) time [s]
-    q_true, q_est : (K, 3) true and estimated pose
-    omega_cmd, omega_actual : (K, n) commanded and actual wheel speeds [rad/s]
-    probs : (K, H) mode probabilities of the detector (``hypotheses`` labels them: slot j is
-        "wheel j failed"; after a decision, failed in addition to the decided wheel)
-    decided_mode : (K,) int, 0 healthy, j = wheel j failed, -1 uncontrollable
-    decided_kind : (K,) fault model the detector holds for the decided wheel ("" while healthy;
-        locked, stuck, partial or free)
-    model_gamma : (K, n) fault matrix diagonal the controller used
-    solve_ms : (K,) solve time [ms]; ``solver_status`` (K,) its status strings
-    predicted : (K, N+1, 3) the controller's predicted horizon at each step (NaN where none)
-    reference : (K, 3) the reference pose one step ahead (NaN where none)
-    waypoint_index : (K,) index of the waypoint being tracked
-    obstacles_considered, obstacles_dropped : (K,) obstacles the planner kept as constraints, and
-        those within its reach it had no room for
+    hypotheses : list of str
+        Labels of the columns of ``probs`` (slot j is "wheel j failed"; after a decision,
+        failed in addition to the decided wheel).
     clearance : (K,) smallest clearance to any obstacle [m] (NaN without obstacles)
     tracking_error : (K,) distance to the reference polyline [m]
     q_end : (3,) true pose when the run ended (after the last command)
@@ -81,22 +69,6 @@ class SimResult:
     controller: str
     seed: int
     status: str
-    t: FloatArray
-    q_true: FloatArray
-    q_est: FloatArray
-    omega_cmd: FloatArray
-    omega_actual: FloatArray
-    probs: FloatArray
-    decided_mode: NDArray[np.int64]
-    model_gamma: FloatArray
-    solve_ms: FloatArray
-    predicted: FloatArray
-    reference: FloatArray
-    waypoint_index: NDArray[np.int64]
-    obstacles_considered: NDArray[np.int64]
-    obstacles_dropped: NDArray[np.int64]
-    solver_status: list[str]
-    decided_kind: list[str]
     hypotheses: list[str]
     clearance: FloatArray
     tracking_error: FloatArray

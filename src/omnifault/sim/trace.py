@@ -19,7 +19,25 @@ MAX_LOG_VALUES = 256 * 1024 * 1024
 
 @dataclass
 class Trace:
-    """Arrays with one row per control step ``k = 0..K-1`` (see :class:`SimResult`)."""
+    """Arrays with one row per control step ``k = 0..K-1``.
+
+    Attributes
+    ----------
+    t : (K,) time [s]
+    q_true, q_est : (K, 3) true pose at the start of the step and the pose the controller used
+    omega_cmd, omega_actual : (K, n) commanded and actual wheel speeds [rad/s]
+    probs : (K, H) mode probabilities of the detector
+    decided_mode : (K,) int, 0 healthy, j = wheel j failed, -1 uncontrollable
+    model_gamma : (K, n) fault matrix diagonal the controller used
+    solve_ms : (K,) solve time [ms]; ``solver_status`` (K,) its status strings
+    predicted : (K, N+1, 3) the controller's predicted horizon at each step (NaN where none)
+    reference : (K, 3) the reference pose one step ahead (NaN where none)
+    waypoint_index : (K,) index of the waypoint being tracked
+    obstacles_considered, obstacles_dropped : (K,) obstacles the planner kept as constraints, and
+        those within its reach it had no room for
+    decided_kind : (K,) fault model the detector holds for the decided wheel ("" while healthy;
+        locked, stuck, partial or free)
+    """
 
     t: FloatArray
     q_true: FloatArray
@@ -98,7 +116,7 @@ class Trace:
 
     def columns(self) -> dict[str, Any]:
         """The fields by name (the per-step part of :class:`omnifault.sim.SimResult`)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        return {f.name: getattr(self, f.name) for f in fields(Trace)}
 
     def truncated(self, k_end: int) -> Trace:
         """The first ``k_end`` rows (views, no copy)."""
