@@ -121,8 +121,8 @@ def test_every_option_is_written_from_the_settings() -> None:
     fns = ocp_functions(RobotParams(), s.max_obstacles)
     assert set(real_options(fns, s)) == set(RealOption)
     set_by_solver = {IntOption.N, IntOption.NU, IntOption.M, IntOption.WARM}
-    assert set(int_options(s)) | set_by_solver == set(IntOption)
-    assert not set(int_options(s)) & set_by_solver
+    assert set(int_options(fns, s)) | set_by_solver == set(IntOption)
+    assert not set(int_options(fns, s)) & set_by_solver
 
 
 def test_tuning_options_reach_the_compiled_solver() -> None:

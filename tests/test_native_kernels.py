@@ -5,6 +5,10 @@
 interior-point method on a given QP. Both are compared with the same quantities computed
 with NumPy from the dense KKT matrix of the same problem, on random small problems
 (horizons 1 to 5, three and four wheels, hard rows only and hard plus soft rows).
+``omf_test_rows`` returns the rows the solver builds at a trajectory: the wheel-rate rows
+(``|u_k - v_k| <= du_max``, mixed input-state rows of one stage) are checked against their
+definition, and one interior-point iteration on the solver's own rows (wheel bounds, rate
+rows, obstacles; a failed wheel) against the dense Newton system.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import numpy as np
 import pytest
 
 from omnifault.control.build import build_library
-from omnifault.control.codes import IpmStat, RealOption, SolverStatus
+from omnifault.control.codes import IntOption, IpmStat, RealOption, SolverStatus
 from omnifault.control.native import load_library, work_size
 from omnifault.control.problem import ocp_functions
 from omnifault.model import RobotParams
@@ -43,6 +47,12 @@ class Lib:
 
     @property
     def ns(self) -> int:
+        """Rows per stage: wheel bounds (2 nu), obstacle slots (M), wheel-rate rows (2 nu)."""
+        return 4 * self.nu + self.M
+
+    @property
+    def rate0(self) -> int:
+        """First wheel-rate row of a stage."""
         return 2 * self.nu + self.M
 
     def rows(self, N: int) -> int:
@@ -440,3 +450,138 @@ def test_ipm_dense_reference_detects_a_wrong_sign(clib: Lib) -> None:
     qp.cv[np.flatnonzero(qp.mask)[0]] *= -1.0
     d = dense_ipm_iteration(clib, qp, 0.995)
     assert rel_err(c["ddz"], d["ddz"]) > 1e-3
+
+
+# --- the rows the solver builds: the wheel-rate limit ---------------------------------------------
+
+UMAX = 20.0
+
+
+def c_rows(
+    clib: Lib, X: np.ndarray, U: np.ndarray, fixed: np.ndarray, rate_on: bool, du_max: float,
+    obs: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``G (R, nz), cv (R,), rmask (R,)`` of ``omf_test_rows`` at ``(X, U)``; obstacle slots
+    at ``obs`` (M, 3) all enabled, or all disabled when None."""
+    N, nu, M = U.shape[0], clib.nu, clib.M
+    iopt = np.zeros(len(IntOption), dtype=np.int32)
+    iopt[IntOption.N], iopt[IntOption.NU], iopt[IntOption.M] = N, nu, M
+    iopt[IntOption.RATE_ON] = int(rate_on)
+    dopt = np.zeros(len(RealOption))
+    dopt[RealOption.DT], dopt[RealOption.UMAX], dopt[RealOption.DU_MAX] = 0.1, UMAX, du_max
+    dopt[RealOption.RW], dopt[RealOption.RDW] = 1e-3, 1e-2
+    ref, qw = np.zeros((N + 1, 3)), np.ones((N + 1, 3))
+    gamma, offset = np.ones(nu), np.zeros(nu)
+    o = np.full((max(M, 1), 3), 1e4) if obs is None else np.ascontiguousarray(obs, dtype=float)
+    on = np.full(max(M, 1), 0 if obs is None else 1, dtype=np.int32)
+    fx = np.ascontiguousarray(fixed, dtype=np.int32)
+    term = np.zeros(3)
+    Xc, Uc = np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(U, dtype=float)
+    x0 = Xc[0].copy()
+    R = clib.rows(N)
+    G, cv, mask = np.zeros((R, clib.nz)), np.zeros(R), np.zeros(R, dtype=np.int32)
+    work, iwork = clib.work(N)
+    args = (iopt, dopt, x0, ref, qw, gamma, offset, o, on, fx, term, Xc, Uc, G, cv, mask,
+            work, iwork)  # fmt: skip
+    assert clib.lib.omf_test_rows(*(_p(a) for a in args)) == 0
+    return G, cv, mask
+
+
+def random_trajectory(
+    clib: Lib, rng: np.random.Generator, N: int
+) -> tuple[np.ndarray, np.ndarray]:
+    X = rng.uniform(-1.0, 1.0, (N + 1, clib.nx))
+    X[:, NQ:] *= UMAX
+    return X, rng.uniform(-UMAX, UMAX, (N, clib.nu))
+
+
+@pytest.mark.parametrize("N", [1, 2, 5])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_rate_rows_bound_u_minus_the_previous_command(clib: Lib, N: int, seed: int) -> None:
+    """Stage k has the hard rows ``+-(u_k - v_k) + du_max >= 0`` with coefficients on its own
+    u and v (v_0, the applied command, is fixed: only u at k = 0); a failed wheel has none;
+    without the limit they are disabled and every other row is as before."""
+    rng = np.random.default_rng([seed, N, clib.nu])
+    X, U = random_trajectory(clib, rng, N)
+    fixed = np.zeros(clib.nu, dtype=np.int32)
+    fixed[seed % clib.nu] = 1
+    du = 2.5
+    G, cv, mask = c_rows(clib, X, U, fixed, True, du)
+    G0, cv0, mask0 = c_rows(clib, X, U, fixed, False, du)
+    nx, nu, ns, r0 = clib.nx, clib.nu, clib.ns, clib.rate0
+    expect_G = np.zeros_like(G)
+    expect_cv = np.zeros_like(cv)
+    expect_mask = np.zeros_like(mask)
+    for k in range(N):
+        for j in range(nu):
+            if fixed[j]:
+                continue
+            for half, sgn in ((0, 1.0), (1, -1.0)):
+                i = k * ns + r0 + half * nu + j
+                expect_mask[i] = 1
+                expect_G[i, nx + j] = sgn
+                if k >= 1:
+                    expect_G[i, NQ + j] = -sgn
+                expect_cv[i] = sgn * (U[k, j] - X[k, NQ + j]) + du
+    rate = np.zeros(clib.rows(N), dtype=bool)
+    for k in range(N):
+        rate[k * ns + r0 : (k + 1) * ns] = True
+    np.testing.assert_array_equal(mask[rate], expect_mask[rate])
+    np.testing.assert_array_equal(G[rate], expect_G[rate])
+    np.testing.assert_allclose(cv[rate], expect_cv[rate], rtol=0, atol=1e-12)
+    assert not mask0[rate].any()
+    np.testing.assert_array_equal(mask[~rate], mask0[~rate])
+    np.testing.assert_array_equal(G[~rate], G0[~rate])
+    np.testing.assert_array_equal(cv[~rate], cv0[~rate])
+    # the wheel-bound rows of a working wheel are on: the rate rows come in addition
+    assert mask[: 2 * nu].sum() == 2 * (nu - 1)
+
+
+def solver_rows_qp(clib: Lib, rng: np.random.Generator, N: int) -> QP:
+    """A QP with random stages and the solver's own rows at a random trajectory: wheel
+    bounds, wheel-rate rows (one wheel failed), obstacle slots near the path (soft)."""
+    X, U = random_trajectory(clib, rng, N)
+    fixed = np.zeros(clib.nu, dtype=np.int32)
+    fixed[-1] = 1
+    obs = np.column_stack([
+        X[rng.integers(0, N + 1, clib.M), 0] + 0.1, X[rng.integers(0, N + 1, clib.M), 1],
+        np.full(clib.M, 0.5),
+    ]) if clib.M else None  # fmt: skip
+    G, cv, mask = c_rows(clib, X, U, fixed, True, 2.5, obs)
+    qp = random_qp(clib, rng, N, soft=False)
+    qp.G, qp.cv, qp.mask = G, cv, mask
+    qp.lam[mask == 2] = rng.uniform(0.2, 0.8 * qp.rho, int((mask == 2).sum()))
+    return qp
+
+
+@pytest.mark.parametrize("N", [1, 2, 3, 5])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ipm_iteration_on_the_solver_rows_matches_the_dense_newton_steps(
+    clib: Lib, N: int, seed: int
+) -> None:
+    qp = solver_rows_qp(clib, np.random.default_rng([seed, N, clib.nu, 7]), N)
+    r0, ns, nu = clib.rate0, clib.ns, clib.nu
+    assert all(qp.mask[k * ns + r0 : k * ns + r0 + nu - 1].all() for k in range(N))
+    c = c_ipm_iteration(clib, qp, 0.995)
+    d = dense_ipm_iteration(clib, qp, 0.995)
+    act = d["act"]
+    np.testing.assert_allclose(c["stats"], d["stats"], rtol=RTOL, atol=1e-12)
+    assert rel_err(c["ddz"], d["ddz"]) < RTOL
+    assert rel_err(c["dpi"][1:], d["dpi"][1:]) < RTOL
+    assert rel_err(c["dt"][act], d["dt"]) < RTOL
+    assert rel_err(c["dlam"][act], d["dlam"]) < RTOL
+    for k in ("dz", "pi", "t", "lam"):
+        assert rel_err(c[f"new_{k}"], d[f"new_{k}"]) < RTOL, k
+
+
+def test_dense_reference_sees_the_state_part_of_a_rate_row(clib: Lib) -> None:
+    """The comparison is sharp for the new rows: dropping the previous-command coefficient
+    of one rate row (treating it as a plain input bound) on the dense side is detected."""
+    N = 3
+    qp = solver_rows_qp(clib, np.random.default_rng(13), N)
+    c = c_ipm_iteration(clib, qp, 0.995)
+    i = clib.ns + clib.rate0  # stage 1, lower rate row of wheel 1
+    assert qp.mask[i] == 1 and qp.G[i, NQ] == -1.0
+    qp.G[i, NQ] = 0.0
+    d = dense_ipm_iteration(clib, qp, 0.995)
+    assert rel_err(c["ddz"], d["ddz"]) > 1e-6

@@ -46,6 +46,7 @@ class IntOption(IntEnum):
     TERM_ON = 6  #: soft terminal set enabled
     MAXLS = 7  #: backtracking steps per iteration
     CURV = 8  #: curvature of active obstacle rows in the Hessian
+    RATE_ON = 9  #: hard wheel-rate rows ``|u_k - u_{k-1}| <= DU_MAX``
 
 
 class RealOption(IntEnum):
@@ -66,6 +67,7 @@ class RealOption(IntEnum):
     FRAC_BOUNDARY = 12  #: interior-point fraction to the boundary
     TOL_QP_PRIMAL = 13  #: interior-point primal residual tolerance
     TOL_QP_DUAL = 14  #: interior-point dual residual tolerance
+    DU_MAX = 15  #: largest change of a wheel command per stage [rad/s] (with ``RATE_ON``)
 
 
 class Info(IntEnum):

@@ -20,6 +20,7 @@ from omnifault.control.problem import (
     build_nlp,
     evaluate_trajectory,
 )
+from omnifault.control.rates import clip_rates, rate_limit
 from omnifault.control.settings import NMPCSettings
 
 #: Ipopt return statuses that count as converged
@@ -105,6 +106,7 @@ class IpoptBackend:
         self.lam_x = np.zeros(self.n_w)
         self.lam_g = np.zeros(self.n_g)
         self.umax = fns.params.max_wheel_speed
+        self.du_max = rate_limit(fns.params, settings.dt)
 
     # layout helpers ------------------------------------------------------------------------
     def _soft_mask(self) -> np.ndarray:
@@ -133,7 +135,8 @@ class IpoptBackend:
 
     def _bounds(self, soft: np.ndarray) -> tuple[np.ndarray, ...]:
         """``lbw, ubw, lbg, ubg``: wheel bounds (failed wheels fixed to zero), slacks >= 0
-        on enabled soft rows (0 on disabled ones), dynamics equalities, soft rows >= 0."""
+        on enabled soft rows (0 on disabled ones), dynamics equalities, soft rows >= 0 and
+        the rate rows within ``+-du_max`` (free for a failed wheel)."""
         b = self.buffers
         N, nx, nu = b.N, b.nx, b.nu
         nX, nU = (N + 1) * nx, N * nu
@@ -147,8 +150,13 @@ class IpoptBackend:
         lbg = np.zeros(self.n_g)
         ubg = np.zeros(self.n_g)
         n_eq = nx + N * nx
-        lbg[n_eq:] = np.where(soft, 0.0, -np.inf)
-        ubg[n_eq:] = np.inf
+        n_soft = soft.size
+        lbg[n_eq : n_eq + n_soft] = np.where(soft, 0.0, -np.inf)
+        ubg[n_eq : n_eq + n_soft] = np.inf
+        if self.du_max is not None:
+            lim = np.where(fixed, np.inf, self.du_max)
+            lbg[n_eq + n_soft :] = np.tile(-lim, N)
+            ubg[n_eq + n_soft :] = np.tile(lim, N)
         return lbw, ubw, lbg, ubg
 
     def _initial_guess(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -169,6 +177,10 @@ class IpoptBackend:
         lbw, ubw, lbg, ubg = self._bounds(soft)
         w0, lam_x0, lam_g0 = self._initial_guess()
         w0 = np.clip(w0, lbw, ubw)
+        if self.du_max is not None:  # the guess within the rate limit too, as the SQP's
+            nX = (b.N + 1) * b.nx
+            U0 = w0[nX : nX + b.N * b.nu].reshape(b.N, b.nu)
+            clip_rates(U0, b.x0[3:], self.du_max, ~b.fixed.astype(bool))
         sol = self.solver(
             x0=w0, p=self._params(), lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg,
             lam_x0=lam_x0, lam_g0=lam_g0,
@@ -242,6 +254,10 @@ class IpoptBackend:
             lg_soft[:-1] = lg_soft[1:]
         dyn = self.lam_g[nx : nx + N * nx].reshape(N, nx)
         dyn[:-1] = dyn[1:]
+        n_rate = self.layout.n_rate
+        if n_rate:
+            rate = self.lam_g[self.n_g - n_rate :].reshape(N, nu)
+            rate[:-1] = rate[1:]
         self.warm = True
 
     def reset(self) -> None:

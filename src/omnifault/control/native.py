@@ -31,6 +31,7 @@ _SIGNATURES: dict[str, list[Any]] = {
                       ctypes.POINTER(ctypes.c_longlong)],
     "omf_test_riccati": [_I] + [_VP] * 9,
     "omf_test_ipm_iteration": [_I, _VP, _D] + [_VP] * 18,
+    "omf_test_rows": [_VP] * 18,
 }  # fmt: skip
 
 

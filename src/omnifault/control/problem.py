@@ -13,7 +13,11 @@ previous wheel command, for the input-rate penalty) and the input ``u_k`` (wheel
   no 2 pi jumps; ``sin^2 e + (1 - cos e)^2 = 4 sin^2(e/2)``), ``sqrt(R) u``,
   ``sqrt(R_delta) (u - v)``;
 * obstacle functions ``c_m(x) = |p - o_m| - R_m`` (``R_m`` inflated by footprint and margin),
-  soft: ``c_m >= -s``, ``s >= 0`` with the exact L1 penalty ``slack_weight * s``.
+  soft: ``c_m >= -s``, ``s >= 0`` with the exact L1 penalty ``slack_weight * s``;
+* hard bounds ``|u_k| <= max_wheel_speed`` and, when ``params.max_wheel_accel`` is set, the
+  wheel-rate limit ``|u_k - u_{k-1}| <= max_wheel_accel * dt`` (``u_{-1} = v_0``, the command
+  applied last; ``u_{k-1} = v_k`` along the dynamics, so it is a row of stage ``k`` alone),
+  both left out for a failed wheel (its command is fixed to zero).
 
 The terminal function adds ``sqrt(Q_t) (q_N - ref_N)`` and the optional terminal set
 ``radius - |p_N - ref_N| >= -s``.
@@ -53,8 +57,14 @@ class OCPFunctions:
 
     @property
     def n_stage_rows(self) -> int:
-        """Inequality rows per stage: lower and upper wheel bounds, obstacles."""
-        return 2 * self.nu + self.max_obstacles
+        """Inequality rows per stage of the structured SQP: lower and upper wheel bounds,
+        obstacles, lower and upper wheel-rate rows (disabled without a rate limit)."""
+        return 4 * self.nu + self.max_obstacles
+
+    @property
+    def rate_limited(self) -> bool:
+        """The problem has the hard wheel-rate rows (``params.max_wheel_accel`` is set)."""
+        return self.params.max_wheel_accel is not None
 
     @property
     def n_terminal_rows(self) -> int:
@@ -141,12 +151,14 @@ def ocp_functions(params: RobotParams, max_obstacles: int) -> OCPFunctions:
 
 @dataclass(frozen=True)
 class NLPLayout:
-    """Index layout of the Ipopt NLP: ``w = [X (N+1, nx), U (N, nu), S (rows)]``."""
+    """Index layout of the Ipopt NLP: ``w = [X (N+1, nx), U (N, nu), S (rows)]``;
+    constraints ``g = [x_0 - x0 (nx), gaps (N nx), soft rows (n_rows), rates (n_rate)]``."""
 
     N: int
     nx: int
     nu: int
     n_rows: int
+    n_rate: int = 0  #: wheel-rate rows ``u_k - u_{k-1}`` (N nu with a rate limit, else 0)
 
     @property
     def n_w(self) -> int:
@@ -164,6 +176,10 @@ def build_nlp(
     fns: OCPFunctions, N: int
 ) -> tuple[dict[str, ca.SX], NLPLayout, ca.Function, ca.Function]:
     """Assemble the full-horizon NLP (explicit slacks) from the stage functions.
+
+    With a rate limit (``fns.rate_limited``) the constraints end with the rows
+    ``u_k - u_{k-1}`` (``u_{-1} = x0[3:]``), bounded by the back-end; without one the NLP
+    is the same as before the limit existed.
 
     Returns the ``nlpsol`` problem dict, its layout, ``cost(w, p) -> J`` and the Gauss-Newton
     Hessian of the Lagrangian ``hess_lag(w, p, lam_f, lam_g) -> lam_f * 2 J_r^T J_r`` (for
@@ -206,11 +222,17 @@ def build_nlp(
     c_all = ca.vertcat(*soft)  # x_1..x_{N-1} obstacle rows, terminal obstacles, terminal set
     J_total = J + rho * ca.sum1(S)
     g.append(c_all + S)
+    n_rate = 0
+    if fns.rate_limited:
+        g.append(U[:, 0] - x0[3:])
+        for k in range(1, N):
+            g.append(U[:, k] - U[:, k - 1])
+        n_rate = N * nu
     w = ca.vertcat(ca.vec(X), ca.vec(U), S)
     p = ca.vertcat(x0, ca.vec(ref), ca.vec(qw), gamma, offset, ca.vec(obs), dt, rw, rdw, term, rho)
     nlp = {"x": w, "p": p, "f": J_total, "g": ca.vertcat(*g)}
     cost = ca.Function("omf_nlp_cost", [w, p], [J_total])
-    lay = NLPLayout(N=N, nx=nx, nu=nu, n_rows=n_soft)
+    lay = NLPLayout(N=N, nx=nx, nu=nu, n_rows=n_soft, n_rate=n_rate)
     Jr = ca.jacobian(ca.vertcat(*residuals), w)
     lam_f = ca.SX.sym("lam_f")
     lam_g = ca.SX.sym("lam_g", nlp["g"].shape[0])

@@ -9,6 +9,7 @@ from omnifault.control.build import BuildInfo, build_library
 from omnifault.control.codes import Info, IntOption, RealOption, SolverStatus, WarmStart
 from omnifault.control.native import NativeSQP, load_library
 from omnifault.control.problem import OCPFunctions, TrajectoryEvaluation
+from omnifault.control.rates import rate_limit
 from omnifault.control.settings import NMPCSettings
 
 #: the initial guesses tried after a model change, in order of preference on ties
@@ -22,6 +23,7 @@ _MULTISTART = (
 def real_options(fns: OCPFunctions, settings: NMPCSettings) -> dict[RealOption, float]:
     """The ``dopt`` array of the C solver from the settings, member by member."""
     so = settings.solver
+    du_max = rate_limit(fns.params, settings.dt)
     return {
         RealOption.TOL_DU: so.tol_step_u,
         RealOption.TOL_DX: so.tol_step_x,
@@ -38,12 +40,13 @@ def real_options(fns: OCPFunctions, settings: NMPCSettings) -> dict[RealOption, 
         RealOption.FRAC_BOUNDARY: so.fraction_to_boundary,
         RealOption.TOL_QP_PRIMAL: so.qp_tol_primal,
         RealOption.TOL_QP_DUAL: so.qp_tol_dual,
+        RealOption.DU_MAX: 0.0 if du_max is None else du_max,
     }
 
 
-def int_options(settings: NMPCSettings) -> dict[IntOption, int]:
-    """The ``iopt`` entries set from the settings (dimensions and the warm start are set by
-    the solver object)."""
+def int_options(fns: OCPFunctions, settings: NMPCSettings) -> dict[IntOption, int]:
+    """The ``iopt`` entries set from the problem and the settings (dimensions and the warm
+    start are set by the solver object)."""
     so = settings.solver
     return {
         IntOption.MAXSQP: so.max_iter,
@@ -51,6 +54,7 @@ def int_options(settings: NMPCSettings) -> dict[IntOption, int]:
         IntOption.MAXLS: so.max_line_search,
         IntOption.CURV: int(so.constraint_curvature),
         IntOption.TERM_ON: int(settings.terminal_set_radius is not None),
+        IntOption.RATE_ON: int(fns.rate_limited),
     }
 
 
@@ -76,7 +80,7 @@ class SqpBackend:
         self.core = NativeSQP(load_library(self.build.path), self.buffers, n_rows)
         for i, v in real_options(fns, settings).items():
             self.core.dopt[i] = v
-        for j, n in int_options(settings).items():
+        for j, n in int_options(fns, settings).items():
             self.core.iopt[j] = n
         self.message = ""
         self.warm = False
@@ -95,6 +99,9 @@ class SqpBackend:
     def solve_after_model_change(self, accept_gap: float) -> tuple[SolverStatus, str]:
         """Solve from three initial guesses and keep the best: the shifted previous solution,
         its inputs rolled out through the current model, and a cold start (zero inputs).
+        With a rate limit the C code clips each guess's inputs into it first (the cold start
+        becomes a ramp from the applied command to zero), so every guess is feasible for
+        the hard rows and the plan kept starts within the limit of the applied command.
 
         The previous plan was made for other dynamics and may lead the local solver into a
         poor local minimum. Usable solutions (converged, or unconverged with gaps at most

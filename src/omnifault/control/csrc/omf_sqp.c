@@ -6,6 +6,7 @@
  *   min   sum_k |r_k(x_k, u_k)|^2 + |r_N(x_N)|^2 + rho * sum_i s_i
  *   s.t.  x_{k+1} = f(x_k, u_k),   x_0 = x_init,
  *         -umax <= u_k <= umax   (hard),
+ *         -du_max <= u_k - v_k <= du_max   (hard, optional: the wheel-rate limit),
  *         c_i(x_k) >= -s_i, s_i >= 0   (soft, exact L1 penalty).
  *
  * The model (f, r, c and their Jacobians) comes from CasADi-generated C code
@@ -17,6 +18,14 @@
  * constraints are eliminated row by row inside the interior-point method, so
  * slacks do not enlarge the Riccati recursion.  A backtracking line search on
  * an exact L1 merit function globalises the SQP.
+ *
+ * The state x_k = [q_k, v_k] carries the previous command (v_{k+1} = u_k, v_0 =
+ * the command applied last), so the optional wheel-rate limit |u_k - u_{k-1}| <=
+ * du_max is a mixed input-state row of stage k alone (two nonzeros; at k = 0 the
+ * state is fixed and it bounds u_0).  It enters the interior-point method like the
+ * wheel bounds, as hard rows of the stage's block, and the Riccati recursion keeps
+ * its size.  With the linear dynamics of v, a QP step that keeps the row of stage k
+ * keeps u_k - u_{k-1} within the limit whatever the gaps of the iterate.
  *
  * References
  *   S. Mehrotra, "On the implementation of a primal-dual interior point method",
@@ -88,7 +97,10 @@
 #define NR (4 + 2 * NU)
 #define NRT 4
 #define MM OMF_M
-#define NS (2 * NU + MM) /* inequality rows per stage: wheel bounds, obstacles */
+/* inequality rows per stage: wheel bounds, obstacles, wheel-rate rows (disabled unless
+   IO_RATE_ON) */
+#define NS (4 * NU + MM)
+#define RATE0 (2 * NU + MM) /* first wheel-rate row of a stage */
 #define NT (MM + 1)      /* terminal rows: obstacles, terminal set */
 
 typedef struct {
@@ -352,7 +364,8 @@ typedef struct {
     const double *x0, *ref, *qw, *gamma, *offset, *obs, *term;
     const int *obs_on, *fixed;
     double dt, rw, rdw, umax, rho;
-    int term_on;
+    double du_max; /* largest command change per stage [rad/s] (rate_on) */
+    int term_on, rate_on;
 } prob_t;
 
 /* Arguments of omf_stage for stage k (state, input, reference, weights, model parameters). */
@@ -554,10 +567,11 @@ static void build_costs(ws_t* W, const prob_t* P, const double* X, const double*
 }
 
 /* Inequality rows (G, cv, rmask) at the current iterate: wheel bounds (hard), obstacles
-   and the terminal set (soft); with curvature, active obstacle rows add their convexified
-   curvature to H. */
-static void build_rows(ws_t* W, const prob_t* P, const double* U, const double* lam,
-                       int curvature) {
+   and the terminal set (soft), with rate_on the wheel-rate rows (hard; rows of a failed
+   wheel, whose command is fixed to zero, stay disabled); with curvature, active obstacle
+   rows add their convexified curvature to H. */
+static void build_rows(ws_t* W, const prob_t* P, const double* X, const double* U,
+                       const double* lam, int curvature) {
     const lin_t* L = &W->cur;
     int nx = NX, nu = NU, nz = NZ, M = MM, N = W->d.N;
     for (int k = 0; k <= N; ++k) {
@@ -576,6 +590,16 @@ static void build_rows(ws_t* W, const prob_t* P, const double* U, const double* 
                     mask = 1;
                     G[nx + j] = sgn;
                     cv = sgn * U[k * nu + j] + P->umax;
+                }
+            } else if (k < N && q >= RATE0) {
+                /* +-(u_k - v_k) + du_max >= 0; v_0 (the applied command) is fixed */
+                int j = (q - RATE0) % nu;
+                double sgn = (q < RATE0 + nu) ? 1.0 : -1.0;
+                if (P->rate_on && !P->fixed[j]) {
+                    mask = 1;
+                    G[nx + j] = sgn;
+                    if (k >= 1) G[OMF_NQ + j] = -sgn;
+                    cv = sgn * (U[k * nu + j] - X[k * nx + OMF_NQ + j]) + P->du_max;
                 }
             } else if (k < N) {
                 int m = q - 2 * nu;
@@ -608,7 +632,7 @@ static void build_rows(ws_t* W, const prob_t* P, const double* U, const double* 
 static void build_qp(ws_t* W, const prob_t* P, const double* X, const double* U,
                      const double* lam, int curvature) {
     build_costs(W, P, X, U);
-    build_rows(W, P, U, lam, curvature);
+    build_rows(W, P, X, U, lam, curvature);
     index_rows(W);
 }
 
@@ -1119,11 +1143,36 @@ static void prob_set(prob_t* P, const int* iopt, const double* dopt, const doubl
     P->term = term; P->obs_on = obs_on; P->fixed = fixed;
     P->dt = dopt[DO_DT]; P->rw = dopt[DO_RW]; P->rdw = dopt[DO_RDW]; P->umax = dopt[DO_UMAX];
     P->rho = dopt[DO_RHO]; P->term_on = iopt[IO_TERM_ON];
+    P->rate_on = iopt[IO_RATE_ON]; P->du_max = dopt[DO_DU_MAX];
+}
+
+/* With rate_on, each command of wheel j clipped into [u_{k-1} - du_max, u_{k-1} + du_max]
+   from u_{-1} = x0[3 + j], stage after stage (failed wheels are skipped: fixed to zero).
+   A command within the wheel bounds stays within them: the clipped value lies between the
+   command and the previous one, and |u_{-1}| <= umax (the caller keeps the applied command
+   within the bounds). */
+static void clip_rates(const prob_t* P, double* U, int N) {
+    if (!P->rate_on) return;
+    for (int j = 0; j < NU; ++j) {
+        if (P->fixed[j]) continue;
+        double prev = P->x0[OMF_NQ + j];
+        for (int k = 0; k < N; ++k) {
+            double u = U[k * NU + j];
+            double lo = prev - P->du_max, hi = prev + P->du_max;
+            if (u > hi) u = hi;
+            else if (u < lo) u = lo;
+            U[k * NU + j] = u;
+            prev = u;
+        }
+    }
 }
 
 /* Initial inputs: fixed (failed) wheels exactly zero, non-finite values zero, the rest
-   clipped to the wheel bounds. */
-static void clean_inputs(double* U, int N, const int* fixed, double umax) {
+   clipped to the wheel bounds and, with rate_on, into the rate limit (clip_rates): every
+   initial guess (shifted, rolled out or cold) is feasible for the hard rows. */
+static void clean_inputs(const prob_t* P, double* U, int N) {
+    const int* fixed = P->fixed;
+    double umax = P->umax;
     for (int k = 0; k < N; ++k)
         for (int j = 0; j < NU; ++j) {
             if (fixed[j]) U[k * NU + j] = 0.0;
@@ -1132,6 +1181,7 @@ static void clean_inputs(double* U, int N, const int* fixed, double umax) {
             else if (u > umax) U[k * NU + j] = umax;
             else if (u < -umax) U[k * NU + j] = -umax;
         }
+    clip_rates(P, U, N);
 }
 
 /* Predicted decrease of the merit function by the QP step dz (full-cost units): the
@@ -1169,7 +1219,8 @@ static void step_norms(const ws_t* W, double* su_out, double* sx_out) {
 }
 
 /* Trial point X + alpha dz, U + alpha du into W->Xt, W->Ut (initial state kept, fixed
-   wheels zero, wheel speeds clipped to the bounds). */
+   wheels zero, wheel speeds clipped to the bounds and into the rate limit: the iterate and
+   the QP solution keep both, so the clipping only removes the QP's residuals). */
 static void trial_point(ws_t* W, const prob_t* P, const double* X, const double* U,
                         double alpha) {
     int N = W->d.N, nx = NX, nu = NU, nz = NZ;
@@ -1187,6 +1238,7 @@ static void trial_point(ws_t* W, const prob_t* P, const double* X, const double*
             if (u > P->umax) W->Ut[k * nu + j] = P->umax;
             if (u < -P->umax) W->Ut[k * nu + j] = -P->umax;
         }
+    clip_rates(P, W->Ut, N);
 }
 
 typedef struct {
@@ -1244,7 +1296,7 @@ static int initial_guess(ws_t* W, const prob_t* P, int* warm, double* X, double*
         all_finite(U, N * NU)) {
         if (shift_guess(W, P, X, U, lam, pi)) *warm = OMF_WARM_COLD;
     }
-    clean_inputs(U, N, P->fixed, P->umax);
+    clean_inputs(P, U, N);
     memcpy(X, P->x0, sizeof(double) * nx);
     if (*warm == OMF_WARM_COLD || *warm == OMF_WARM_ROLLOUT || !all_finite(X, (N + 1) * nx)) {
         /* the (shifted) inputs rolled out through the current model */
@@ -1454,9 +1506,36 @@ int omf_test_riccati(int N, const double* A, const double* B, const double* Ht,
     return 0;
 }
 
+/* The inequality rows the solver builds at (X, U) (model evaluated there, no curvature):
+   G [R nz], cv [R], rmask [R] in the solver's order, R = N (4 nu + M) + M + 1: per stage
+   the lower and upper wheel bounds, the obstacle slots and the lower and upper wheel-rate
+   rows, then the terminal obstacles and the terminal set. Arguments as for omf_solve; the
+   rows are those of (X, U) as given (X[0] holds the applied command, as after the solver's
+   initial guess). Returns 0, OMF_NONFINITE or OMF_BADDIMS. */
+int omf_test_rows(const int* iopt, const double* dopt, const double* x0, const double* ref,
+                  const double* qw, const double* gamma, const double* offset, const double* obs,
+                  const int* obs_on, const int* fixed, const double* term, const double* X,
+                  const double* U, double* G, double* cv, int* rmask, double* work, int* iwork) {
+    dims_t d;
+    ws_t W;
+    prob_t P;
+    int N = iopt[IO_N];
+    if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) return OMF_BADDIMS;
+    set_dims(&d, N);
+    ws_bind(&W, &d, work, iwork);
+    prob_set(&P, iopt, dopt, x0, ref, qw, gamma, offset, obs, obs_on, fixed, term);
+    if (eval_model(&W, &P, X, U, &W.cur)) return OMF_NONFINITE;
+    build_rows(&W, &P, X, U, NULL, 0);
+    int R = rows_total(&d);
+    memcpy(G, W.G, sizeof(double) * R * NZ);
+    memcpy(cv, W.cv, sizeof(double) * R);
+    memcpy(rmask, W.rmask, sizeof(int) * R);
+    return 0;
+}
+
 /* One predictor-corrector iteration of the interior-point method on a given QP: H [(N+1) nz
    nz], g [(N+1) nz], gap [N nx], A, B as for omf_test_riccati; rows G [R nz], cv [R],
-   rmask [R] (0 off, 1 hard, 2 soft with L1 weight rho), R = N (2 nu + M) + M + 1 rows in
+   rmask [R] (0 off, 1 hard, 2 soft with L1 weight rho), R = N (4 nu + M) + M + 1 rows in
    the solver's order. The iterate dz [(N+1) nz], pi [(N+1) nx], t, lam, s, sig [R] is
    updated in place; step gets the direction (ddz, dpi, dt, dlam, ds, dsig, concatenated),
    stats the IPS_* values. dopt: DO_FRAC_BOUNDARY is used. Returns 0, OMF_QPFAIL or

@@ -38,7 +38,8 @@ enum omf_int_option {
     IO_TERM_ON = 6, /* 1: the soft terminal set is enabled */
     IO_MAXLS = 7,   /* backtracking steps per SQP iteration */
     IO_CURV = 8,    /* 1: add the convexified curvature of active obstacle rows */
-    IO_LEN = 9
+    IO_RATE_ON = 9, /* 1: hard wheel-rate rows |u_k - u_{k-1}| <= DO_DU_MAX (u_{-1} = x0[3:]) */
+    IO_LEN = 10
 };
 
 /* Real options (dopt). */
@@ -58,7 +59,8 @@ enum omf_real_option {
     DO_FRAC_BOUNDARY = 12, /* interior-point fraction to the boundary, in (0, 1) */
     DO_TOL_QP_PRIMAL = 13, /* interior-point primal residual tolerance */
     DO_TOL_QP_DUAL = 14,   /* interior-point dual (stationarity) residual tolerance */
-    DO_LEN = 15
+    DO_DU_MAX = 15,        /* largest change of a wheel command per stage [rad/s] (IO_RATE_ON) */
+    DO_LEN = 16
 };
 
 /* Info outputs (info). */
@@ -107,6 +109,11 @@ int omf_evaluate(const int* iopt, const double* dopt, const double* ref, const d
 int omf_test_riccati(int N, const double* A, const double* B, const double* Ht,
                      const double* qt, const double* e, double* dz, double* dpi, double* work,
                      int* iwork);
+
+int omf_test_rows(const int* iopt, const double* dopt, const double* x0, const double* ref,
+                  const double* qw, const double* gamma, const double* offset, const double* obs,
+                  const int* obs_on, const int* fixed, const double* term, const double* X,
+                  const double* U, double* G, double* cv, int* rmask, double* work, int* iwork);
 
 int omf_test_ipm_iteration(int N, const double* dopt, double rho, const double* A,
                            const double* B, const double* H, const double* g, const double* gap,
