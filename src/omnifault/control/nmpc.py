@@ -6,6 +6,12 @@ weights) into the back-end's buffers and warm-starts it from the shifted previou
 dual solution. The solver is a :class:`~omnifault.control.backend.Backend`: the compiled
 structured SQP by default, CasADi + Ipopt with ``solver.method='ipopt'``, or any other
 through ``backend_factory``.
+
+With ``params.max_wheel_accel`` set, no command the controller applies or plans changes by
+more than ``max_wheel_accel * dt`` per step on a working wheel: the problem has the limit as
+hard constraints from the previously applied command, and what does not come from a solve
+(the shifted previous plan of a fallback, the stop of a failed step or of an uncontrollable
+base) is clipped into it or brakes at it. A failed wheel's command is 0 at once.
 """
 
 from __future__ import annotations
@@ -29,6 +35,13 @@ from omnifault.control.obstacle_slots import (
 )
 from omnifault.control.outcome import StepInfo, classify_solve
 from omnifault.control.problem import OCPFunctions, evaluate_trajectory, ocp_functions
+from omnifault.control.rates import (
+    braking_plan,
+    clip_rates,
+    max_rate,
+    rate_limit,
+    within_rates,
+)
 from omnifault.control.reference import shape_around_obstacles
 from omnifault.control.settings import NMPCSettings
 from omnifault.control.sqp_backend import SqpBackend
@@ -43,6 +56,10 @@ FAILED_GAMMA = 1e-9
 
 #: Position of unused obstacle slots (far away; their rows are disabled anyway).
 _FAR = 1e4
+
+#: A rate-limit guard that moves a solver's plan by more than this is said in the message
+#: [rad/s] (the solvers keep the limit to about their tolerances, 1e-8).
+_GUARD_NOTE = 1e-6
 
 
 def _check_settings(settings: NMPCSettings | dict | None) -> NMPCSettings:
@@ -61,7 +78,8 @@ class NMPC:
     Parameters
     ----------
     params : RobotParams
-        Geometry and wheel-speed bound (``params.max_wheel_speed``) of the model.
+        Geometry, wheel-speed bound (``params.max_wheel_speed``) and wheel-acceleration
+        bound (``params.max_wheel_accel``, ``None``: none) of the model.
     settings : NMPCSettings, optional
         Horizon, weights, solver options; defaults if omitted.
     footprint_radius : float
@@ -94,6 +112,8 @@ class NMPC:
         self.params = params
         self.N = self.settings.horizon
         self.n = params.n_wheels
+        #: largest command change per step [rad/s] (None: no rate limit)
+        self.du_max = rate_limit(params, self.settings.dt)
         self.functions: OCPFunctions = ocp_functions(params, self.settings.max_obstacles)
         self.build_message = ""
         self.backend: Backend = self._build_backend(backend_factory)
@@ -294,25 +314,52 @@ class NMPC:
         self, t0: float, xv: FloatArray, r: FloatArray, g: FloatArray, o: FloatArray,
         failed: NDArray[np.bool_],
     ) -> tuple[FloatArray, StepInfo]:  # fmt: skip
-        """Two or more failed wheels: zero command, no solve, warm start forgotten. The
-        paper's analysis covers a single failure: with two failed wheels the base has one
-        input direction left and is not controllable."""
+        """Two or more failed wheels: zero command (with a rate limit: braking to zero at
+        the limit), no solve, warm start forgotten. The paper's analysis covers a single
+        failure: with two failed wheels the base has one input direction left and is not
+        controllable."""
         self.backend.reset()
         self._has_solution = False
         self._plan = None
-        self._u_prev = np.zeros(self.n)
         n_failed = int(failed.sum())
-        return np.zeros(self.n), StepInfo(
+        message = f"{n_failed} failed wheels ({np.flatnonzero(failed) + 1}): stop"
+        if self.du_max is None:
+            planned = np.zeros((self.N, self.n))
+            predicted = self._rollout(xv, g, o)
+        else:
+            planned = self._braking_tail(None, failed)
+            predicted = self._rollout(xv, g, o, planned)
+            message += " (braking at the rate limit)"
+        rate = max_rate(planned, self._u_prev, ~failed)
+        u = planned[0].copy()
+        self._u_prev = u.copy()
+        return u, StepInfo(
             status="uncontrollable",
             iterations=0,
             solve_time_s=time.perf_counter() - t0,
             cost=float("nan"),
             max_violation_m=0.0,
-            predicted=self._rollout(xv, g, o),
-            message=f"{n_failed} failed wheels ({np.flatnonzero(failed) + 1}): stop",
-            planned=np.zeros((self.N, self.n)),
+            predicted=predicted,
+            message=message,
+            planned=planned,
             reference=r.copy(),
+            max_rate=rate,
         )
+
+    def _braking_tail(self, rest: FloatArray | None, failed: NDArray[np.bool_]) -> FloatArray:
+        """Planned commands (N, n) under a rate limit without a fresh solve: ``rest`` (what
+        is left of the previous plan, if any), then braking to zero at the limit; failed
+        wheels zero, the whole clipped into the limit from the previous command."""
+        assert self.du_max is not None
+        m = 0 if rest is None else len(rest)
+        planned = np.empty((self.N, self.n))
+        last = self._u_prev
+        if rest is not None and m:
+            planned[:m] = rest
+            last = rest[-1]
+        planned[m:] = braking_plan(last, self.du_max, self.N - m)
+        planned[:, failed] = 0.0
+        return clip_rates(planned, self._u_prev, self.du_max, ~failed)
 
     def _shape(self, r: FloatArray, xv: FloatArray, chosen: NDArray[np.intp]) -> FloatArray:
         """Bend the reference around the chosen obstacles, with the detour sides remembered
@@ -351,6 +398,16 @@ class NMPC:
         b.x0[:3] = xv
         b.x0[3:] = self._u_prev
 
+    def _bound_u_prev(self) -> str:
+        """With a rate limit, a previous command beyond the wheel bound (given as
+        ``u_prev``) is clipped onto it: the reachable commands ``u_prev +- du_max`` then
+        always meet the bounds (the controller's own commands are within them)."""
+        umax = self.params.max_wheel_speed
+        if self.du_max is None or np.abs(self._u_prev).max(initial=0.0) <= umax:
+            return ""
+        np.clip(self._u_prev, -umax, umax, out=self._u_prev)
+        return "u_prev beyond the wheel bound: clipped onto it for the rate limit"
+
     def _model_changed(self, g: FloatArray, o: FloatArray, failed: NDArray[np.bool_]) -> bool:
         """A fault (or its estimate) changed the model noticeably since the last solve: the
         previous plan was made for other dynamics."""
@@ -381,27 +438,41 @@ class NMPC:
         self._last_offset[:] = o
         return code, note
 
-    def _apply(self, failed: NDArray[np.bool_]) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _apply(
+        self, failed: NDArray[np.bool_]
+    ) -> tuple[FloatArray, FloatArray, FloatArray, str]:
         """The fresh plan: first command, predicted poses, planned commands (failed wheels
-        exactly zero, bounds guarded)."""
+        exactly zero, bounds and rate limit guarded) and a note when the guard moved it."""
         b = self.backend.buffers
         umax = self.params.max_wheel_speed
         plan = b.U.copy()
         if np.abs(plan).max(initial=0.0) > umax:  # the solvers keep the bounds; guard anyway
             np.clip(plan, -umax, umax, out=plan)
         plan[:, failed] = 0.0
+        note = ""
+        du = self.du_max
+        if du is not None and not within_rates(plan, self._u_prev, du, ~failed):
+            # the solvers keep the limit to their tolerances; this removes the residue
+            before = plan.copy()
+            clip_rates(plan, self._u_prev, du, ~failed)
+            moved = float(np.abs(plan - before).max())
+            if moved > _GUARD_NOTE:
+                note = f"rate limit guard moved the plan by {moved:.2e} rad/s"
         self._plan = plan
         self._plan_pos = 0
         self._has_solution = True
-        return plan[0].copy(), b.X[:, :3].copy(), plan.copy()
+        return plan[0].copy(), b.X[:, :3].copy(), plan.copy(), note
 
     def _fall_back(
         self, xv: FloatArray, g: FloatArray, o: FloatArray, failed: NDArray[np.bool_],
         finite: bool,
     ) -> tuple[str, FloatArray, FloatArray, FloatArray, str]:  # fmt: skip
         """The shifted previous plan (``fallback``), or a zero command when it is used up
-        (``failed``). Returns that status, the command, predicted poses, planned commands
-        and the message's tail."""
+        (``failed``). With a rate limit the plan continues by braking to zero at the limit
+        and is clipped into it from the previous command (a plan shifted across a mode
+        change may have dropped a failed wheel; its rest still starts where the last
+        command left off). Returns that status, the command, predicted poses, planned
+        commands and the message's tail."""
         self._plan_pos += 1
         rest: FloatArray | None = None
         if self._plan is not None and self._plan_pos < self.N:
@@ -412,12 +483,17 @@ class NMPC:
         else:
             u = np.zeros(self.n)
             status, tail = "failed", "; no previous plan left: safe stop"
+            if self.du_max is not None:
+                tail += " (braking at the rate limit)"
         # a finite iterate stays the warm start (it is at worst the shifted previous plan);
         # a non-finite one is discarded
         if not finite:
             self.backend.reset()
             self._has_solution = False
             tail += "; solver returned non-finite values"
+        if self.du_max is not None:
+            planned = self._braking_tail(rest, failed)
+            return status, planned[0].copy(), self._rollout(xv, g, o, planned), planned, tail
         planned = np.zeros((self.N, self.n))
         if rest is not None:
             planned[: len(rest)] = rest
@@ -444,23 +520,30 @@ class NMPC:
         offset : array_like, shape (n,), optional
             Estimated stuck-wheel speeds [rad/s] (actual = gamma * command + offset).
         u_prev : array_like, shape (n,), optional
-            Previously applied command for the input-rate penalty [rad/s]; default: this
-            controller's last output.
+            Previously applied command for the input-rate penalty and the rate limit
+            [rad/s]; default: this controller's last output. With a rate limit a value
+            beyond the wheel bound is clipped onto it (said in ``info.message``), so that
+            the first step's limit and the bound always leave a command.
 
         Returns
         -------
         u : ndarray, shape (n,)
-            Commanded wheel speeds [rad/s]; always finite; exactly 0 for failed wheels.
+            Commanded wheel speeds [rad/s]; always finite; exactly 0 for failed wheels;
+            within ``max_wheel_accel * dt`` of the previous command on the other wheels
+            when the model has a rate limit.
         info : StepInfo
         """
         t0 = time.perf_counter()
         xv, r, g, o = self._check_inputs(x, ref, gamma, offset)
         if u_prev is not None:
             self._u_prev = check_vector("u_prev", u_prev, self.n).copy()
+        prev_note = self._bound_u_prev()
         failed = g <= FAILED_GAMMA
         n_failed = int(failed.sum())
         if n_failed >= 2 or self.n - n_failed < 2:
-            return self._stop(t0, xv, r, g, o, failed)
+            u, info = self._stop(t0, xv, r, g, o, failed)
+            info.message = _join(info.message, prev_note)
+            return u, info
         chosen, dropped = self._fill_slots(xv, o)
         r = self._shape(r, xv, chosen)
         self._set_parameters(xv, r, g, o, failed)
@@ -469,10 +552,11 @@ class NMPC:
         if dropped:
             note = _join(note, f"{dropped} obstacles within reach left out: only "
                                f"{self.settings.max_obstacles} slots")  # fmt: skip
-        info.message = _join(info.message, note)
+        info.message = _join(_join(info.message, note), prev_note)
         info.message = info.message or ("" if info.status == "converged" else info.status)
         info.obstacles_considered = int(chosen.size)
         info.obstacles_dropped = int(dropped)
+        info.max_rate = max_rate(info.planned, self._u_prev, ~failed)
         self._u_prev = u.copy()
         info.solve_time_s = time.perf_counter() - t0
         return u, info
@@ -498,12 +582,17 @@ class NMPC:
             message += tail
             cost = viol = tviol = float("nan")
         else:
-            u, predicted, planned = self._apply(failed)
+            u, predicted, planned, guard = self._apply(failed)
+            message = _join(message, guard)
             cost = float(info[Info.COST])
             viol = float(info[Info.MAX_VIOL])
             tviol = float(info[Info.TERM_VIOL])
         if not np.isfinite(u).all():
-            u = np.zeros(self.n)
+            if self.du_max is None:
+                u = np.zeros(self.n)
+            else:
+                planned = self._braking_tail(None, failed)
+                u = planned[0].copy()
             status = "failed"
         return u, StepInfo(
             status=status,

@@ -62,6 +62,11 @@ class StepInfo:
         a solve).
     obstacles_dropped : int
         Obstacles within reach of the horizon that did not fit into the slots.
+    max_rate : float
+        Largest change of a command along ``planned`` [rad/s per step], from the previous
+        command (the one the rate penalty and limit start from) to ``planned[0]`` and on,
+        over the wheels not failed in this step's model. With ``max_wheel_accel`` set it is
+        at most ``max_wheel_accel * dt``.
     """
 
     status: str
@@ -78,6 +83,7 @@ class StepInfo:
     reference: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
     obstacles_considered: int = 0
     obstacles_dropped: int = 0
+    max_rate: float = 0.0
 
     @property
     def ok(self) -> bool:

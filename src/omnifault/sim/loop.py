@@ -91,7 +91,8 @@ def make_sensor(sc: Scenario, rng: np.random.Generator) -> PoseSensor:
 
 
 def _params_key(p: RobotParams) -> tuple[Any, ...]:
-    return (p.wheel_radius, p.body_radius, p.wheel_angles, p.max_wheel_speed)
+    """What the compiled NMPC depends on (the acceleration bound is its rate limit)."""
+    return (p.wheel_radius, p.body_radius, p.wheel_angles, p.max_wheel_speed, p.max_wheel_accel)
 
 
 class Simulator:
