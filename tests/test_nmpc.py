@@ -345,11 +345,29 @@ def test_never_nan(mpc: NMPC, x, r, mode, partial, stuck) -> None:  # type: igno
         ({"solver": {"method": "qp"}}, "method"),
         ({"solver": {"max_iter": 0}}, "max_iter"),
         ({"horizont": 30}, "horizont"),
+        # strict: no coercion
+        ({"horizon": 30.0}, "horizon"),
+        ({"horizon": "30"}, "horizon"),
+        ({"dt": True}, "dt"),
+        ({"max_obstacles": 1.5}, "max_obstacles"),
+        ({"shape_reference": 1}, "shape_reference"),
+        ({"state_weight": (10.0, 10.0, 0.5)}, "state_weight"),
+        ({"solver": {"max_iter": 20.0}}, "max_iter"),
+        ({"solver": {"tol_mu": "1e-7"}}, "tol_mu"),
+        ({"solver": {"constraint_curvature": 0}}, "constraint_curvature"),
     ],
 )
 def test_bad_settings_refused(kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
         NMPCSettings(**kwargs)
+
+
+def test_settings_take_an_int_for_a_float_and_a_mapping_for_the_solver() -> None:
+    s = NMPCSettings(dt=1, slack_weight=500, solver={"accept_gap": 1})
+    assert isinstance(s.dt, float) and s.dt == 1.0
+    assert isinstance(s.solver.accept_gap, float)
+    with pytest.raises(ValueError, match="horizon"):
+        s.horizon = 12.0  # type: ignore[assignment]
 
 
 def test_bad_step_input_refused(mpc: NMPC) -> None:

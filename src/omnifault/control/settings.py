@@ -31,9 +31,12 @@ class SolverSettings(BaseModel):
     ``method='sqp'`` (default) is the structured Gauss-Newton SQP compiled to C (needs a C
     compiler the first time a robot geometry is used; the library is cached).
     ``method='ipopt'`` solves the same problem with CasADi + Ipopt (reference solutions).
+    Strict: no coercion (``true`` is not a number, ``1.5`` or ``"20"`` not a count).
     """
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, validate_assignment=True, strict=True
+    )
 
     method: Literal["sqp", "ipopt"] = Field(
         default="sqp",
@@ -120,9 +123,14 @@ class NMPCSettings(BaseModel):
     weight ``R_delta``; the stage cost is
     ``(q - r)^T Q (q - r) + u^T R u + (u - u_prev)^T R_delta (u - u_prev)`` with the heading
     error measured on the circle (``4 sin^2(e/2)``, equal to ``e^2`` for small errors).
+    Strict, like the scenario models: no coercion (``true`` is not a number, ``1.5`` not a
+    count, a tuple not a list); ``solver`` may be given as a mapping. The wheel-rate limit is
+    a property of the robot (``RobotParams.max_wheel_accel``), not a setting.
     """
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, validate_assignment=True, strict=True
+    )
 
     horizon: int = Field(
         default=30, ge=1, le=MAX_HORIZON, description="prediction horizon N [steps]"
