@@ -86,3 +86,21 @@ def test_benchmark_script(tmp_path: Path) -> None:
     res = mod.main(["--quick", "--solvers", "sqp", "--horizons", "10", "--out", str(out)])
     assert out.exists()
     assert res["solvers"]["sqp"]["waypoints_total"] == 12
+
+
+def test_benchmark_with_the_rate_limit(tmp_path: Path) -> None:
+    """``--max-wheel-accel``: the same closed loops with the NMPC's hard rate limit; do-mpc
+    (which does not model it) is refused."""
+    spec = importlib.util.spec_from_file_location("nmpc_bench", ROOT / "benchmarks" / "nmpc.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "limited.json"
+    res = mod.main(["--quick", "--solvers", "sqp", "--horizons", "10", "--out", str(out),
+                    "--max-wheel-accel", "25"])  # fmt: skip
+    assert res["problem"]["max_wheel_accel"] == 25.0
+    assert res["solvers"]["sqp"]["failures"] == 0
+    with pytest.raises(SystemExit):
+        mod.main(["--quick", "--solvers", "sqp,do-mpc", "--max-wheel-accel", "25"])
+    with pytest.raises(ValueError, match="do-mpc"):
+        run_nmpc_benchmark(quick=True, solvers=("do-mpc",), max_wheel_accel=25.0, log=None)

@@ -343,6 +343,7 @@ def run_nmpc_benchmark(
     horizons: Sequence[int] | None = None,
     out: str | os.PathLike[str] | None = None,
     log: Callable[[str], None] | None = print,
+    max_wheel_accel: float | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark, print a table (through ``log``) and optionally write JSON.
 
@@ -358,16 +359,21 @@ def run_nmpc_benchmark(
         Horizons of the scaling study (structured SQP only, all four modes).
     out : path, optional
         JSON file to write.
+    max_wheel_accel : float, optional
+        Wheel acceleration bound of the robot [rad/s^2]: the NMPC's hard rate limit (not
+        modelled by the do-mpc driver, which is refused with it). Default: none.
     """
     for s in solvers:
         if s not in SOLVERS + ALTERNATIVES:
             allowed = ", ".join(SOLVERS + ALTERNATIVES)
             raise ValueError(f"unknown solver {s!r}; allowed: {allowed}")
+    if max_wheel_accel is not None and "do-mpc" in solvers:
+        raise ValueError("max_wheel_accel: the do-mpc driver has no rate limit; leave out do-mpc")
     say = log or (lambda _msg: None)
     steps, fault_step = (60, 20) if quick else (300, 100)
     if horizons is None:
         horizons = (10, 30) if quick else (10, 20, 30, 50, 100)
-    params = RobotParams()
+    params = RobotParams(max_wheel_accel=max_wheel_accel)
     base = NMPCSettings(horizon=30, dt=0.1)
     load0 = os.getloadavg()
     result: dict[str, Any] = {
@@ -375,6 +381,7 @@ def run_nmpc_benchmark(
             "horizon": 30,
             "dt": 0.1,
             "max_wheel_speed": params.max_wheel_speed,
+            "max_wheel_accel": params.max_wheel_accel,
             "waypoints": [list(w) for w in WAYPOINTS],
             "obstacles": [[o.x, o.y, o.radius] for o in OBSTACLES],
             "footprint_radius": FOOTPRINT,
@@ -476,9 +483,11 @@ def format_report(result: dict[str, Any]) -> list[str]:
     """Plain-text tables of a :func:`run_nmpc_benchmark` result."""
     lines = []
     pr = result["problem"]
+    accel = pr.get("max_wheel_accel")
+    limit = f", wheel accel <= {accel} rad/s^2" if accel is not None else ""
     lines.append(
         f"NMPC benchmark: N={pr['horizon']}, dt={pr['dt']} s, {len(pr['obstacles'])} obstacles, "
-        f"{pr['steps_per_mode']} steps x modes 0-3, fault after {pr['fault_step']} steps"
+        f"{pr['steps_per_mode']} steps x modes 0-3, fault after {pr['fault_step']} steps{limit}"
     )
     hdr = (
         f"{'solver':<18}{'mode':>5}{'median':>9}{'p95':>9}{'p99':>9}{'max':>9}{'iter':>6}"
