@@ -358,6 +358,15 @@ static void ws_bind(ws_t* W, const dims_t* d, double* w, int* iw) {
     W->ciw = (long long int*)(void*)(((size_t)iw + 7) & ~(size_t)7);
 }
 
+/* Preamble of the entry points that take iopt: the run-time dimensions checked (0 or
+   OMF_BADDIMS) and the workspace bound to them. */
+static int enter(const int* iopt, dims_t* d, ws_t* W, double* work, int* iwork) {
+    if (!dims_ok(iopt[IO_N], iopt[IO_NU], iopt[IO_M])) return OMF_BADDIMS;
+    set_dims(d, iopt[IO_N]);
+    ws_bind(W, d, work, iwork);
+    return 0;
+}
+
 /* --- problem parameters ---------------------------------------------------------------- */
 
 typedef struct {
@@ -1423,14 +1432,12 @@ int omf_solve(const int* iopt, const double* dopt, const double* x0, const doubl
     ws_t W;
     prob_t P;
     sqp_opts_t opt;
-    int N = iopt[IO_N];
     for (int i = 0; i < INF_LEN; ++i) info[i] = 0.0;
-    if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) {
+    if (enter(iopt, &d, &W, work, iwork)) {
         info[INF_STATUS] = OMF_BADDIMS;
         return OMF_BADDIMS;
     }
-    set_dims(&d, N);
-    ws_bind(&W, &d, work, iwork);
+    int N = d.N;
     prob_set(&P, iopt, dopt, x0, ref, qw, gamma, offset, obs, obs_on, fixed, term);
     sqp_options(&opt, iopt, dopt);
     int max_sqp = iopt[IO_MAXSQP], warm = iopt[IO_WARM];
@@ -1462,10 +1469,7 @@ int omf_evaluate(const int* iopt, const double* dopt, const double* ref, const d
     dims_t d;
     ws_t W;
     prob_t P;
-    int N = iopt[IO_N];
-    if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) return OMF_BADDIMS;
-    set_dims(&d, N);
-    ws_bind(&W, &d, work, iwork);
+    if (enter(iopt, &d, &W, work, iwork)) return OMF_BADDIMS;
     int zero_fixed[NU] = {0};
     prob_set(&P, iopt, dopt, X, ref, qw, gamma, offset, obs, obs_on, zero_fixed, term);
     if (eval_model(&W, &P, X, U, &W.cur)) return OMF_NONFINITE;
@@ -1519,10 +1523,7 @@ int omf_test_rows(const int* iopt, const double* dopt, const double* x0, const d
     dims_t d;
     ws_t W;
     prob_t P;
-    int N = iopt[IO_N];
-    if (!dims_ok(N, iopt[IO_NU], iopt[IO_M])) return OMF_BADDIMS;
-    set_dims(&d, N);
-    ws_bind(&W, &d, work, iwork);
+    if (enter(iopt, &d, &W, work, iwork)) return OMF_BADDIMS;
     prob_set(&P, iopt, dopt, x0, ref, qw, gamma, offset, obs, obs_on, fixed, term);
     if (eval_model(&W, &P, X, U, &W.cur)) return OMF_NONFINITE;
     build_rows(&W, &P, X, U, NULL, 0);
