@@ -44,7 +44,12 @@ class Backend(Protocol):
 
     def solve(self) -> SolverStatus:
         """Solve from the warm start (the shifted previous solution after :meth:`shift`, the
-        buffers' trajectory otherwise; a cold start after :meth:`reset`)."""
+        buffers' trajectory otherwise; a cold start after :meth:`reset`).
+
+        The solution keeps the hard constraints: the wheel bounds and, when the problem has
+        one (``OCPFunctions.rate_limited``), the rate limit ``|u_k - u_{k-1}| <= a dt`` from
+        ``u_{-1} = x0[3:]`` on the wheels not ``fixed``. The controller clips what a solver
+        leaves beyond its tolerance; a guess outside the limit is the back-end's to repair."""
         ...
 
     def solve_after_model_change(self, accept_gap: float) -> tuple[SolverStatus, str]:
