@@ -21,6 +21,7 @@ Usage::
     python benchmarks/nmpc.py            # full: 300 steps x modes 0-3, N = 10 ... 100
     python benchmarks/nmpc.py --quick    # short run: 60 steps per mode, N = 10 and 30
     python benchmarks/nmpc.py --solvers sqp,ipopt --out benchmarks/results/nmpc.json
+    python benchmarks/nmpc.py --solvers sqp,ipopt --max-wheel-accel 25   # with the rate limit
 
 Prints the tables and writes all figures as JSON.
 """
@@ -54,13 +55,17 @@ OBSTACLES = (Obstacle(1.2, 0.05, 0.3), Obstacle(2.45, 1.4, 0.3), Obstacle(1.2, 2
 FOOTPRINT = 0.25
 
 
-def standard_scenario(mode: int, steps: int, fault_step: int, settings: NMPCSettings) -> Scenario:
+def standard_scenario(
+    mode: int, steps: int, fault_step: int, settings: NMPCSettings,
+    max_wheel_accel: float | None = None,
+) -> Scenario:
     """The standard problem in mode ``mode`` (0 healthy, ``j``: wheel ``j`` locked at
-    ``fault_step * dt``), ``steps`` control periods, no noise, kinematic plant."""
+    ``fault_step * dt``), ``steps`` control periods, no noise, kinematic plant (with the wheel
+    acceleration limit, if given, in the controller and the motors)."""
     dt = settings.dt
     return scenario_from_dict({
         "name": f"nmpc-benchmark-mode{mode}",
-        "robot": {"footprint_radius": FOOTPRINT},
+        "robot": {"footprint_radius": FOOTPRINT, "max_wheel_accel": max_wheel_accel},
         "dt": dt,
         "duration": steps * dt,
         "start": [0.0, 0.0, 0.0],
@@ -171,7 +176,8 @@ def closed_loop(
     """Run one closed loop of ``planner`` on the standard problem in mode ``mode``."""
     settings = planner.settings
     ctrl = NMPCController(name, planner, fault_model="true", estimator=False)
-    res = sim.run(standard_scenario(mode, steps, fault_step, settings), controller=ctrl,
+    accel = getattr(getattr(planner.planner, "params", None), "max_wheel_accel", None)
+    res = sim.run(standard_scenario(mode, steps, fault_step, settings, accel), controller=ctrl,
                   stop_at_goal=False)
     if res.n_steps != steps:
         raise RuntimeError(f"{name} mode {mode}: the loop ended after {res.n_steps} of {steps} "
@@ -229,6 +235,7 @@ def run_nmpc_benchmark(
     horizons: Sequence[int] | None = None,
     out: str | os.PathLike[str] | None = None,
     log: Callable[[str], None] | None = print,
+    max_wheel_accel: float | None = None,
 ) -> dict[str, Any]:
     """Run the benchmark, print a table (through ``log``) and optionally write JSON.
 
@@ -244,7 +251,12 @@ def run_nmpc_benchmark(
         Horizons of the scaling study (structured SQP only, all four modes).
     out : path, optional
         JSON file to write.
+    max_wheel_accel : float, optional
+        Wheel acceleration limit [rad/s^2] of the robot: hard rate constraints in the NMPC and
+        the plant's motors limited the same way (the do-mpc formulation has none: refused).
     """
+    if max_wheel_accel is not None and "do-mpc" in solvers:
+        raise ValueError("max_wheel_accel: the do-mpc planner has no rate limit; leave out do-mpc")
     for s in solvers:
         if s not in SOLVERS + ALTERNATIVES:
             raise ValueError(f"unknown solver {s!r}; allowed: {', '.join(SOLVERS + ALTERNATIVES)}")
@@ -252,11 +264,12 @@ def run_nmpc_benchmark(
     steps, fault_step = (60, 20) if quick else (300, 100)
     if horizons is None:
         horizons = (10, 30) if quick else (10, 20, 30, 50, 100)
-    params = RobotParams()
+    params = RobotParams(max_wheel_accel=max_wheel_accel)
     base = NMPCSettings(horizon=30, dt=0.1)
     sim = Simulator()
     result: dict[str, Any] = {
         "problem": {
+            "max_wheel_accel": max_wheel_accel,
             "horizon": 30,
             "dt": 0.1,
             "max_wheel_speed": params.max_wheel_speed,
@@ -447,7 +460,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help=f"comma-separated subset of {', '.join(SOLVERS + ALTERNATIVES)}",
     )
     ap.add_argument("--horizons", default="", help="comma-separated N for the scaling study")
+    ap.add_argument("--max-wheel-accel", type=float, default=None,
+                    help="wheel acceleration limit [rad/s^2] (not with do-mpc)")
     args = ap.parse_args(argv)
+    if args.max_wheel_accel is not None:
+        if not args.max_wheel_accel > 0:
+            ap.error("--max-wheel-accel must be > 0 rad/s^2")
+        if "do-mpc" in args.solvers.split(","):
+            ap.error("--max-wheel-accel: the do-mpc planner has no rate limit; leave out do-mpc")
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
     if not solvers or any(s not in SOLVERS + ALTERNATIVES for s in solvers):
         ap.error(f"--solvers {args.solvers!r}: allowed are {', '.join(SOLVERS + ALTERNATIVES)}")
@@ -457,7 +477,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ap.error(f"--horizons {args.horizons!r}: give comma-separated integers")
     if horizons is not None and any(h < 1 for h in horizons):
         ap.error(f"--horizons {args.horizons!r}: every horizon must be >= 1")
-    return run_nmpc_benchmark(quick=args.quick, solvers=solvers, horizons=horizons, out=args.out)
+    return run_nmpc_benchmark(quick=args.quick, solvers=solvers, horizons=horizons, out=args.out,
+                              max_wheel_accel=args.max_wheel_accel)
 
 
 if __name__ == "__main__":

@@ -143,3 +143,18 @@ def test_cli_bench_nmpc_launches_the_script(tmp_path: Path) -> None:
     bad = _omnifault("bench", "nmpc", "--solvers", "acados")
     assert bad.returncode == 2
     assert "allowed are sqp, ipopt, do-mpc" in bad.stderr
+
+
+def test_benchmark_with_the_rate_limit(nmpc, tmp_path: Path) -> None:
+    """``--max-wheel-accel``: the same closed loops with the NMPC's hard rate limit and the
+    motors limited alike; do-mpc (which does not model it) is refused."""
+    out = tmp_path / "limited.json"
+    res = nmpc.main(["--quick", "--solvers", "sqp", "--horizons", "10", "--out", str(out),
+                     "--max-wheel-accel", "25"])  # fmt: skip
+    assert res["problem"]["max_wheel_accel"] == 25.0
+    assert res["solvers"]["sqp"]["failures"] == 0
+    assert res["solvers"]["sqp"]["collisions"] == 0
+    with pytest.raises(SystemExit):
+        nmpc.main(["--quick", "--solvers", "sqp,do-mpc", "--max-wheel-accel", "25"])
+    with pytest.raises(ValueError, match="do-mpc"):
+        nmpc.run_nmpc_benchmark(quick=True, solvers=("do-mpc",), max_wheel_accel=25.0, log=None)
