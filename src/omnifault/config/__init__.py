@@ -37,6 +37,7 @@ from omnifault.config.files import (
     with_overrides,
 )
 from omnifault.config.plant import MismatchConfig, MujocoSettings, PlantConfig
+from omnifault.config.runtime import NavigatorSettings
 from omnifault.config.scenario import (
     FaultConfig,
     NoiseConfig,
@@ -50,6 +51,7 @@ __all__ = [
     "FaultConfig",
     "MismatchConfig",
     "MujocoSettings",
+    "NavigatorSettings",
     "NoiseConfig",
     "ObstacleConfig",
     "PlantConfig",

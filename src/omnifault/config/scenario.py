@@ -18,6 +18,7 @@ from pydantic import (
 )
 
 from omnifault.config.plant import PlantConfig
+from omnifault.config.runtime import NavigatorSettings
 from omnifault.config.types import Strict
 from omnifault.control import NMPCSettings
 from omnifault.estimation import DetectorSettings
@@ -146,6 +147,7 @@ class Scenario(Strict):
     noise: NoiseConfig = Field(default_factory=lambda: NoiseConfig())
     controller: NMPCSettings = Field(default_factory=lambda: NMPCSettings())
     estimator: DetectorSettings = Field(default_factory=lambda: DetectorSettings())
+    navigator: NavigatorSettings = Field(default_factory=lambda: NavigatorSettings())
     plant: PlantConfig = Field(default_factory=lambda: PlantConfig())
 
     @field_validator("plant", mode="before")

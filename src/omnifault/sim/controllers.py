@@ -19,18 +19,15 @@ Every variant runs the detector, so false alarms are counted for all of them.
 
 from __future__ import annotations
 
-from collections import deque
-from collections.abc import Sequence
 from dataclasses import dataclass
-from time import perf_counter
 from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
-from omnifault.control import NMPCSettings, StepInfo, WaypointReference
-from omnifault.estimation import DetectorOutput, FaultDetector
-from omnifault.model import Obstacle, fault_vectors, step_exact
+from omnifault.control import WaypointReference
+from omnifault.estimation import FaultDetector
+from omnifault.runtime import Navigator, Planner
 from omnifault.sim.mission import Mission
 
 FloatArray = NDArray[np.float64]
@@ -155,21 +152,6 @@ class StepObserver(Protocol):
     def on_end(self, status: str) -> None: ...
 
 
-class Planner(Protocol):
-    """Computes a wheel command from a pose estimate: :class:`omnifault.control.NMPC`, or
-    another solver of the same problem (benchmarks)."""
-
-    settings: NMPCSettings
-
-    def reset(self) -> None: ...
-
-    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None: ...
-
-    def make_step(
-        self, x: ArrayLike, ref: ArrayLike, gamma: ArrayLike, offset: ArrayLike | None = None
-    ) -> tuple[FloatArray, StepInfo]: ...
-
-
 def make_detector(mission: Mission) -> FaultDetector:
     """The mission's fault detector (the estimator settings and noise model of the mission)."""
     return FaultDetector(
@@ -179,7 +161,8 @@ def make_detector(mission: Mission) -> FaultDetector:
 
 
 class NMPCController:
-    """Detector -> fault model -> waypoint reference -> planner (the paper's system).
+    """The paper's system as a simulator controller: a :class:`omnifault.runtime.Navigator`
+    (detector -> fault model -> waypoint reference -> planner) built for each mission.
 
     Parameters
     ----------
@@ -212,129 +195,73 @@ class NMPCController:
         self.planner = planner
         self.fault_model: FaultModel = fault_model
         self.use_estimator = estimator
-        self._detector: FaultDetector | None = None
-        self._mission: Mission | None = None
-        self._ref: WaypointReference | None = None
+        self._nav: Navigator | None = None
 
     # ---------------------------------------------------------------- protocol properties
     @property
+    def navigator(self) -> Navigator:
+        if self._nav is None:
+            raise RuntimeError("reset() the controller with a mission first")
+        return self._nav
+
+    @property
     def hypotheses(self) -> tuple[str, ...]:
-        return () if self._detector is None else self._hypotheses
+        return self.navigator.hypotheses
 
     @property
     def detector(self) -> FaultDetector | None:
-        return self._detector
+        return None if self._nav is None else self._nav.detector
 
     @property
     def scores_detection(self) -> bool:
-        return self.fault_model != "true" and self._detector is not None
+        return self.fault_model != "true" and self.detector is not None
 
     @property
     def waypoints_reached(self) -> int:
-        return 0 if self._ref is None else int(self._ref.reached)
+        return 0 if self._nav is None else int(self._nav.reference.reached)
 
     @property
     def reference(self) -> WaypointReference:
-        if self._ref is None:
-            raise RuntimeError("reset() the controller with a mission first")
-        return self._ref
+        return self.navigator.reference
 
     # ---------------------------------------------------------------- loop
     def reset(self, mission: Mission, z0: FloatArray | None) -> None:
-        self._mission = mission
-        n = mission.n_wheels
-        if self.use_estimator:
-            self._detector = make_detector(mission)
-            self._detector.reset(z0 if z0 is not None else mission.start)
-            # slot j keeps the meaning "wheel j failed" all mission long (after a decision:
-            # failed in addition to the decided wheel), so the initial labels name the columns
-            self._hypotheses = self._detector.hypotheses
-        else:
-            self._detector = None
-            self._hypotheses = ()
-        self._x_meas = np.array(z0 if z0 is not None else mission.start, dtype=float)
-        self.planner.reset()
-        self.planner.set_obstacles(list(mission.obstacles))
-        self._ref = WaypointReference(
-            mission.waypoints, mission.start, self.planner.settings, tolerance=mission.tolerance
-        )
-        # commands sent over the last latency + 1 periods, oldest first: the oldest is the one
-        # that took the robot to the pose measured now, the others are predicted forward
-        self._sent: deque[FloatArray] = deque(
-            [np.zeros(n)] * (mission.latency_steps + 1), maxlen=mission.latency_steps + 1
-        )
-        self._started = False
-        self._ones = np.ones(n)
-        self._zeros = np.zeros(n)
-        self._no_probs = np.zeros(0)
-
-    def _estimate(self, z: FloatArray | None) -> tuple[FloatArray, DetectorOutput | None]:
-        det = self._detector
-        if det is None:
-            if z is not None and np.all(np.isfinite(z)):
-                self._x_meas = np.asarray(z, dtype=float)
-            return self._x_meas, None
-        out = det.step(self._sent[0], z) if self._started else det.output()
-        return np.asarray(out.x_hat, dtype=float), out
-
-    def _ahead(self, x: FloatArray, gamma: FloatArray, offset: FloatArray) -> FloatArray:
-        """The pose now, from the (late) estimate and the commands sent since."""
-        for u in list(self._sent)[1:]:
-            x = step_exact(self.mission.params, x, u, self.mission.dt, gamma, offset)
-        return x
-
-    def _fault(self, t: float, out: DetectorOutput | None) -> tuple[FloatArray, FloatArray, bool]:
-        """``(gamma, offset, uncontrollable)`` of the planner's model at time ``t``."""
-        if self.fault_model == "estimated":
-            assert out is not None
-            return out.gamma_hat, out.offset_hat, out.status == UNCONTROLLABLE
-        if self.fault_model == "true":
-            faults = self.mission.faults
-            gamma, offset = fault_vectors(faults.active(t), self.mission.n_wheels)
-            # as the NMPC and the detector: two or more failed wheels cannot be steered
-            return gamma, offset, len(faults.failed_wheels(t)) >= 2
-        return self._ones, self._zeros, False
-
-    @property
-    def mission(self) -> Mission:
-        if self._mission is None:
-            raise RuntimeError("reset() the controller with a mission first")
-        return self._mission
+        self._nav = Navigator(
+            mission.params, mission.waypoints, mission.obstacles, start=mission.start,
+            estimator=mission.estimator, settings=mission.navigator, dt=mission.dt,
+            pose_std=mission.pose_std, wheel_std=mission.wheel_std,
+            footprint_radius=mission.footprint_radius, tolerance=mission.tolerance,
+            latency_steps=mission.latency_steps, planner=self.planner,
+            fault_model=self.fault_model, true_faults=mission.faults,
+            use_estimator=self.use_estimator, hold_at_goal=not mission.stop_at_goal,
+        )  # fmt: skip
+        self._nav.reset(z0 if z0 is not None else mission.start, t=0.0)
+        self._horizon = self.planner.settings.horizon
 
     def step(self, t: float, z: FloatArray | None, plan: bool = True) -> ControlStep:
-        ref = self.reference
-        x_hat, out = self._estimate(z)
-        self._started = True
-        gamma, offset, uncontrollable = self._fault(t, out)
-        if self.mission.latency_steps:
-            x_hat = self._ahead(x_hat, gamma, offset)
-        r = ref.update(x_hat)
-        if out is None:
-            probs, mode, kind = self._no_probs, 0, ""
-        else:
-            probs = out.probabilities
-            mode = -1 if out.status == UNCONTROLLABLE else out.decided_mode
-            kind = out.kind or ""
+        nav = self.navigator
+        cmd = nav.step(t, z, plan=plan)
+        st = nav.state()
+        done = cmd.done
         common: dict[str, Any] = dict(
-            x_hat=x_hat, gamma=gamma, probabilities=probs, decided_mode=mode, kind=kind,
-            waypoint_index=ref.index,
+            x_hat=st.estimate, gamma=st.gamma, probabilities=st.probabilities,
+            decided_mode=st.decided_mode, kind=st.kind, waypoint_index=st.waypoint_index,
+            done=done,
         )
-        done = ref.done
-        if not plan or (done and self.mission.stop_at_goal):
-            return ControlStep(u=self._zeros, status=DONE, solve_ms=0.0, done=done, **common)
-        if uncontrollable:
+        if cmd.status == "done" and not nav.hold_at_goal or not plan:
+            return ControlStep(u=cmd.wheel_speeds, status=DONE, solve_ms=0.0, **common)
+        if cmd.status == UNCONTROLLABLE:
             # the robot is stopped and stays stopped: the mission cannot go on
-            self._sent.append(self._zeros)
-            pred = np.repeat(x_hat[None], self.planner.settings.horizon + 1, 0)
-            return ControlStep(u=self._zeros, status=UNCONTROLLABLE, solve_ms=0.0,
-                               predicted=pred, stop=True, done=done, **common)  # fmt: skip
-        t0 = perf_counter()
-        u, info = self.planner.make_step(x_hat, r, gamma, offset)
-        solve_ms = (perf_counter() - t0) * 1e3
-        u = np.asarray(u, dtype=float)
-        self._sent.append(u)
+            pred = np.repeat(st.estimate[None], self._horizon + 1, 0)
+            return ControlStep(u=cmd.wheel_speeds, status=UNCONTROLLABLE, solve_ms=0.0,
+                               predicted=pred, stop=True, **common)  # fmt: skip
+        info = st.info
+        if info is None:  # the watchdog stopped the robot: no solve
+            return ControlStep(u=cmd.wheel_speeds, status=cmd.status, solve_ms=0.0, **common)
         ref_next = info.reference[1] if info.reference.shape[0] > 1 else None
-        return ControlStep(u=u, status=info.status, solve_ms=solve_ms, predicted=info.predicted,
-                           reference=ref_next, done=done,
-                           obstacles_considered=info.obstacles_considered,
-                           obstacles_dropped=info.obstacles_dropped, **common)  # fmt: skip
+        return ControlStep(
+            u=cmd.wheel_speeds, status=cmd.solver_status, solve_ms=cmd.solve_ms,
+            predicted=info.predicted, reference=ref_next,
+            obstacles_considered=info.obstacles_considered,
+            obstacles_dropped=info.obstacles_dropped, **common,
+        )

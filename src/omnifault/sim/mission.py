@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from omnifault.config import Scenario
+from omnifault.config import NavigatorSettings, Scenario
 from omnifault.control import NMPCSettings
 from omnifault.estimation import DetectorSettings
 from omnifault.model import FaultSchedule, Obstacle, RobotParams
@@ -49,6 +49,8 @@ class Mission:
     pose_std, wheel_std
         Noise model handed to the detector: the estimator's own when set, else the scenario's
         sensor noise [m, m, rad] and [rad/s].
+    navigator : NavigatorSettings
+        Watchdog, stop deceleration and compute deadline of the controller's navigator.
     latency_steps : int
         Pose measurements arrive this many control periods late; the controller knows it and
         predicts the pose forward over the commands sent since.
@@ -71,6 +73,7 @@ class Mission:
     estimator: DetectorSettings = field(default_factory=DetectorSettings)
     pose_std: tuple[float, float, float] = (0.01, 0.01, 0.01)
     wheel_std: float = 0.05
+    navigator: NavigatorSettings = field(default_factory=NavigatorSettings)
     latency_steps: int = 0
     stop_at_goal: bool = True
 
@@ -94,6 +97,7 @@ class Mission:
             estimator=est,
             pose_std=(float(pose_std[0]), float(pose_std[1]), float(pose_std[2])),
             wheel_std=est.wheel_std if est.wheel_std is not None else sc.noise.wheel_std,
+            navigator=sc.navigator,
             latency_steps=sc.noise.latency_steps,
             stop_at_goal=stop_at_goal,
         )

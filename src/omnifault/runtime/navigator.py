@@ -1,0 +1,504 @@
+"""The robot-side stack as one object: pose in, wheel speeds out.
+
+A :class:`Navigator` runs, every time it is called, what a robot's control node runs: the fault
+detector (bank of EKFs) on the newest pose, the fault model it implies, the waypoint reference
+and the planner (the fault-aware NMPC), and hands back the wheel speeds to send. The simulator's
+controllers are Navigators (:class:`omnifault.sim.NMPCController` wraps one), so what runs in a
+campaign is what runs on the robot.
+
+What a robot has and a simulation hides:
+
+* **Irregular sample times.** ``step(t, pose)`` takes the robot's clock: the detector predicts
+  over the real elapsed time since the previous call (the planner's horizon keeps its compiled
+  step).
+* **Missing or late measurements.** ``pose=None`` (or non-finite) predicts without an update;
+  a jump in ``t`` is predicted over. A sensor latency of ``latency_steps`` periods is predicted
+  forward with the commands sent since.
+* **A compute deadline.** ``step(..., deadline_s=...)``: a solve that takes longer is not
+  used; the shifted previous plan is sent instead and the miss is counted.
+* **A watchdog.** No measurement for longer than ``settings.watchdog_s``: the wheels ramp down
+  to a stop (at the robot's acceleration limit, or ``settings.stop_decel``) and the status is
+  ``stopped`` until measurements come back.
+* **Changes between steps.** ``set_obstacles`` and ``set_goal``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from time import perf_counter
+from typing import Literal, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from omnifault.config.runtime import NavigatorSettings
+from omnifault.control import NMPC, NMPCSettings, StepInfo, WaypointReference
+from omnifault.estimation import DetectorOutput, DetectorSettings, FaultDecision, FaultDetector
+from omnifault.model import FaultSchedule, Obstacle, RobotParams, fault_vectors, step_exact
+from omnifault.model.validation import check_pose, measurement_or_none
+
+FloatArray = NDArray[np.float64]
+
+FaultModel = Literal["estimated", "true", "healthy"]
+
+#: ``Command.status`` values.
+STATUSES = ("ok", "degraded", "stopped", "uncontrollable", "done")
+
+
+class Planner(Protocol):
+    """Computes a wheel command from a pose estimate: :class:`omnifault.control.NMPC`, or
+    another solver of the same problem (benchmarks)."""
+
+    settings: NMPCSettings
+
+    def reset(self) -> None: ...
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None: ...
+
+    def make_step(
+        self, x: ArrayLike, ref: ArrayLike, gamma: ArrayLike, offset: ArrayLike | None = None
+    ) -> tuple[FloatArray, StepInfo]: ...
+
+
+@dataclass(frozen=True)
+class Command:
+    """What to send to the motors now.
+
+    Attributes
+    ----------
+    wheel_speeds : (n,) array
+        Wheel speeds [rad/s], held until the next step.
+    done : bool
+        Every waypoint was reached.
+    status : str
+        ``ok`` (healthy model), ``degraded`` (driving on a decided fault's model), ``stopped``
+        (watchdog: no measurement for too long), ``uncontrollable`` (stopped for good: too many
+        failed wheels), ``done``.
+    decision : FaultDecision or None
+        The decided fault in force (``.wheel`` 1-based, ``.kind``, ``.time_s``, ``.gamma``).
+    solver_status : str
+        The planner's status this step (``converged``, ``fallback``, ...; ``none`` without a
+        solve).
+    solve_ms : float
+        Wall time of the planner [ms].
+    deadline_missed : bool
+        The solve took longer than the deadline: the shifted previous plan was sent.
+    """
+
+    wheel_speeds: FloatArray
+    done: bool
+    status: str
+    decision: FaultDecision | None
+    solver_status: str = "none"
+    solve_ms: float = 0.0
+    deadline_missed: bool = False
+
+
+@dataclass(frozen=True)
+class NavigatorState:
+    """Everything a navigator knows after a step (for logs, plots and a live view).
+
+    ``estimate`` is the pose the command was computed from (predicted forward over a sensor
+    latency); ``covariance`` that of the detector's decided filter (None without a detector);
+    ``probabilities`` follow ``hypotheses``; ``plan`` is the predicted horizon (N+1, 3),
+    ``planned`` the planned commands (N, n), ``reference`` the tracked reference (N+1, 3) - each
+    None before the first solve.
+    """
+
+    t: float
+    estimate: FloatArray
+    covariance: FloatArray | None
+    gamma: FloatArray
+    offset: FloatArray
+    probabilities: FloatArray
+    hypotheses: tuple[str, ...]
+    decided_mode: int
+    kind: str
+    detector_status: str
+    decision: FaultDecision | None
+    waypoint_index: int
+    waypoints_reached: int
+    plan: FloatArray | None = None
+    planned: FloatArray | None = None
+    reference: FloatArray | None = None
+    info: StepInfo | None = None
+    deadline_misses: int = 0
+    watchdog_stops: int = 0
+
+
+@dataclass
+class _Clock:
+    """When the navigator last ran and last saw a pose."""
+
+    last_t: float | None = None
+    last_pose_t: float | None = None
+    started: bool = False
+    stopped: bool = False
+
+
+@dataclass
+class _Plan:
+    """The last applied plan, for a deadline miss (the shifted plan) and the state."""
+
+    commands: FloatArray | None = None
+    position: int = 0
+    info: StepInfo | None = None
+    counts: dict[str, int] = field(default_factory=lambda: {"deadline": 0, "watchdog": 0})
+
+
+class Navigator:
+    """Fault detector -> fault model -> waypoint reference -> planner, step by step.
+
+    Parameters
+    ----------
+    params : RobotParams
+        The robot's model (geometry, wheel speed and acceleration limits).
+    waypoints : array_like, shape (W, 2) or (W, 3)
+        Waypoints [m] (and headings [rad]).
+    obstacles : sequence of Obstacle
+        Known obstacles (``set_obstacles`` changes them).
+    start : array_like, shape (3,), optional
+        Start pose (default: the first measured pose).
+    nmpc, estimator : NMPCSettings, DetectorSettings, optional
+        Controller and detector settings (defaults).
+    settings : NavigatorSettings, optional
+        Watchdog, stop deceleration, compute deadline.
+    dt : float, optional
+        Nominal period [s] (default ``nmpc.dt``); the detector's model and the NMPC's horizon.
+    pose_std, wheel_std
+        Sensor noise model of the detector [m, m, rad] and [rad/s].
+    footprint_radius, tolerance : float
+        Robot outline [m] and waypoint radius [m].
+    latency_steps : int
+        Poses arrive this many periods late (predicted forward).
+    planner : Planner, optional
+        The NMPC by default (compiled for ``params`` and ``nmpc``).
+    fault_model : {"estimated", "true", "healthy"}
+        The planner's fault model: the detector's estimate (the robot's only choice), or, in a
+        simulation, the true faults (``true_faults``) or the healthy model.
+    use_estimator : bool
+        Run the detector (default). ``False`` plans from the raw measurement.
+    hold_at_goal : bool
+        After the last waypoint keep controlling the pose there (default: zero wheel speeds).
+
+    Examples
+    --------
+    >>> nav = Navigator(RobotParams(), [[1.0, 0.0]])               # doctest: +SKIP
+    >>> cmd = nav.step(0.0, [0.0, 0.0, 0.0])                        # doctest: +SKIP
+    >>> cmd.wheel_speeds.shape, cmd.status                          # doctest: +SKIP
+    ((3,), 'ok')
+    """
+
+    def __init__(
+        self,
+        params: RobotParams,
+        waypoints: ArrayLike,
+        obstacles: Sequence[Obstacle] = (),
+        *,
+        start: ArrayLike | None = None,
+        nmpc: NMPCSettings | None = None,
+        estimator: DetectorSettings | None = None,
+        settings: NavigatorSettings | None = None,
+        dt: float | None = None,
+        pose_std: Sequence[float] = (0.01, 0.01, 0.01),
+        wheel_std: float = 0.05,
+        footprint_radius: float = 0.25,
+        tolerance: float = 0.10,
+        latency_steps: int = 0,
+        planner: Planner | None = None,
+        fault_model: FaultModel = "estimated",
+        true_faults: FaultSchedule | None = None,
+        use_estimator: bool = True,
+        hold_at_goal: bool = False,
+    ) -> None:
+        if fault_model not in ("estimated", "true", "healthy"):
+            raise ValueError(
+                f"fault_model must be 'estimated', 'true' or 'healthy', got {fault_model!r}"
+            )
+        if fault_model == "estimated" and not use_estimator:
+            raise ValueError("fault_model 'estimated' needs the estimator")
+        if fault_model == "true" and true_faults is None:
+            raise ValueError("fault_model 'true' needs true_faults (a FaultSchedule)")
+        if isinstance(latency_steps, bool) or not isinstance(latency_steps, int) or not (
+            0 <= latency_steps <= 100
+        ):
+            raise ValueError(f"latency_steps must be an integer in 0..100, got {latency_steps!r}")
+        self.params = params
+        self.settings = settings if settings is not None else NavigatorSettings()
+        self.planner: Planner = (
+            planner if planner is not None
+            else NMPC(params, nmpc or NMPCSettings(), footprint_radius=footprint_radius)
+        )  # fmt: skip
+        self.dt = float(dt) if dt is not None else self.planner.settings.dt
+        self.fault_model: FaultModel = fault_model
+        self.true_faults = true_faults if true_faults is not None else FaultSchedule(
+            n_wheels=params.n_wheels)
+        self.latency_steps = latency_steps
+        self.hold_at_goal = hold_at_goal
+        self.tolerance = tolerance
+        self._waypoints = np.asarray(waypoints, dtype=float)
+        self._obstacles = list(obstacles)
+        self._start = None if start is None else check_pose("start", start)
+        self._detector = (
+            FaultDetector(params, self.dt, estimator, pose_std=pose_std, wheel_std=wheel_std)
+            if use_estimator else None
+        )  # fmt: skip
+        n = params.n_wheels
+        self._ones, self._zeros, self._no_probs = np.ones(n), np.zeros(n), np.zeros(0)
+        self._ref: WaypointReference | None = None
+        self.reset(self._start)
+
+    # ---------------------------------------------------------------- construction
+    @classmethod
+    def from_scenario(cls, scenario: object, **kwargs: object) -> Navigator:
+        """A navigator for a validated :class:`omnifault.config.Scenario` (its robot, mission,
+        controller and estimator settings and sensor noise model); keyword arguments override
+        the constructor's."""
+        from omnifault.config import Scenario
+
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+        sc = scenario
+        est = sc.estimator
+        args: dict[str, object] = dict(
+            start=sc.start, nmpc=sc.controller, estimator=est, dt=sc.dt,
+            pose_std=est.pose_std if est.pose_std is not None else sc.noise.pose_std,
+            wheel_std=est.wheel_std if est.wheel_std is not None else sc.noise.wheel_std,
+            footprint_radius=sc.robot.footprint_radius, tolerance=sc.waypoint_tolerance,
+            latency_steps=sc.noise.latency_steps, true_faults=sc.fault_schedule(),
+        )  # fmt: skip
+        args.update(kwargs)
+        return cls(sc.robot_params(), sc.waypoints, sc.obstacle_list(), **args)  # type: ignore[arg-type]
+
+    # ---------------------------------------------------------------- configuration
+    @property
+    def detector(self) -> FaultDetector | None:
+        return self._detector
+
+    @property
+    def hypotheses(self) -> tuple[str, ...]:
+        """Labels of ``state().probabilities`` as of the last reset (fixed for a mission)."""
+        return self._hypotheses
+
+    @property
+    def reference(self) -> WaypointReference:
+        assert self._ref is not None
+        return self._ref
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
+        """Replace the obstacles (taken by the planner at once, no rebuild)."""
+        obs = list(obstacles)
+        for i, o in enumerate(obs):
+            if not isinstance(o, Obstacle):
+                raise ValueError(f"obstacles[{i}] must be an Obstacle, got {type(o).__name__}")
+        self._obstacles = obs
+        self.planner.set_obstacles(obs)
+
+    def set_goal(self, waypoints: ArrayLike, tolerance: float | None = None) -> None:
+        """New waypoints, followed from the current estimate."""
+        self._waypoints = np.asarray(waypoints, dtype=float)
+        if tolerance is not None:
+            self.tolerance = tolerance
+        self._ref = WaypointReference(
+            self._waypoints, self._x, self.planner.settings, tolerance=self.tolerance
+        )
+
+    def reset(self, pose: ArrayLike | None = None, t: float | None = None) -> None:
+        """Start a new mission at ``pose`` (default: the start pose, else the first pose a step
+        brings) and optionally time ``t``."""
+        z = measurement_or_none(pose)
+        x0 = z if z is not None else (self._start if self._start is not None else None)
+        self._x = np.zeros(3) if x0 is None else np.array(x0, dtype=float)
+        self._x_meas = self._x.copy()
+        self._have_pose = x0 is not None
+        if self._detector is not None:
+            self._detector.reset(self._x)
+            self._hypotheses = self._detector.hypotheses
+        else:
+            self._hypotheses = ()
+        self.planner.reset()
+        self.planner.set_obstacles(self._obstacles)
+        start = self._start if self._start is not None else self._x
+        self._ref = WaypointReference(
+            self._waypoints, start, self.planner.settings, tolerance=self.tolerance
+        )
+        d = self.latency_steps
+        # commands sent over the last latency + 1 periods, oldest first: the oldest took the
+        # robot to the pose measured now, the others are predicted forward
+        self._sent: deque[FloatArray] = deque([self._zeros] * (d + 1), maxlen=d + 1)
+        self._clock = _Clock(last_t=t, last_pose_t=t if self._have_pose else None)
+        self._plan = _Plan()
+        self._out: DetectorOutput | None = None
+        self._state: NavigatorState | None = None
+
+    # ---------------------------------------------------------------- stepping
+    def step(
+        self, t: float, pose: ArrayLike | None, deadline_s: float | None = None, *,
+        plan: bool = True,
+    ) -> Command:
+        """Estimate from ``pose`` (measured at ``t``, or None) and return the wheel command.
+
+        Parameters
+        ----------
+        t : float
+            Time [s] on the robot's monotonic clock.
+        pose : array_like (3,) or None
+            Measured pose ``[x, y, phi]``; None or non-finite when no measurement arrived.
+        deadline_s : float, optional
+            Compute budget of this step [s] (default ``settings.deadline_s``).
+        plan : bool
+            ``False`` only estimates (no solve; the command is zero).
+        """
+        elapsed = self._advance_clock(t)
+        z = measurement_or_none(pose)
+        x_est, out = self._estimate(z, elapsed)
+        gamma, offset, uncontrollable = self._fault(t, out)
+        x_hat = self._ahead(x_est, gamma, offset)
+        self._x = x_hat
+        ref = self.reference
+        r = ref.update(x_hat)
+        done = ref.done
+        u, solver_status, solve_ms, missed, info = self._zeros, "none", 0.0, False, None
+        if z is not None:
+            self._clock.last_pose_t = t
+        watchdog = (
+            self._clock.last_pose_t is None
+            or t - self._clock.last_pose_t > self.settings.watchdog_s
+        )
+        if not plan or (done and not self.hold_at_goal):
+            status = "done" if done else self._status(gamma, offset)
+        elif uncontrollable:
+            status, solver_status = "uncontrollable", "uncontrollable"
+        elif watchdog and self._clock.started:
+            u, status = self._ramp_down(elapsed), "stopped"
+            if not self._clock.stopped:
+                self._plan.counts["watchdog"] += 1
+            self._clock.stopped = True
+        else:
+            self._clock.stopped = False
+            u, solver_status, solve_ms, missed, info = self._solve(x_hat, r, gamma, offset,
+                                                                   deadline_s)  # fmt: skip
+            status = "done" if done else self._status(gamma, offset)
+        self._clock.started = True
+        self._sent.append(u)
+        decision = out.decision if out is not None else None
+        self._state = self._make_state(t, x_hat, gamma, offset, out, info)
+        return Command(wheel_speeds=u, done=done, status=status, decision=decision,
+                       solver_status=solver_status, solve_ms=solve_ms,
+                       deadline_missed=missed)  # fmt: skip
+
+    def state(self) -> NavigatorState:
+        """What the navigator knows after the last step."""
+        if self._state is None:
+            return self._make_state(
+                self._clock.last_t or 0.0, self._x, self._ones, self._zeros,
+                self._detector.output() if self._detector is not None else None, None,
+            )
+        return self._state
+
+    # ---------------------------------------------------------------- parts of a step
+    def _advance_clock(self, t: float) -> float:
+        if isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t):
+            raise ValueError(f"t must be a finite time [s], got {t!r}")
+        last = self._clock.last_t
+        if last is not None and t < last:
+            raise ValueError(f"t must not go back: got {t} s after {last} s")
+        self._clock.last_t = float(t)
+        return 0.0 if last is None else float(t) - last
+
+    def _estimate(
+        self, z: FloatArray | None, elapsed: float
+    ) -> tuple[FloatArray, DetectorOutput | None]:
+        det = self._detector
+        if not self._have_pose and z is not None:
+            # the first pose the robot reports is where the mission starts
+            self.reset(z, self._clock.last_t)
+        if det is None:
+            if z is not None:
+                self._x_meas = z
+            return self._x_meas, None
+        if not self._clock.started:
+            self._out = det.output()
+        else:
+            self._out = det.step(self._sent[0], z)
+        return np.asarray(self._out.x_hat, dtype=float), self._out
+
+    def _fault(self, t: float, out: DetectorOutput | None) -> tuple[FloatArray, FloatArray, bool]:
+        """``(gamma, offset, uncontrollable)`` of the planner's model at time ``t``."""
+        if self.fault_model == "estimated":
+            assert out is not None
+            return out.gamma_hat, out.offset_hat, out.status == "uncontrollable"
+        if self.fault_model == "true":
+            faults = self.true_faults
+            gamma, offset = fault_vectors(faults.active(t), self.params.n_wheels)
+            # as the NMPC and the detector: two or more failed wheels cannot be steered
+            return gamma, offset, len(faults.failed_wheels(t)) >= 2
+        return self._ones, self._zeros, False
+
+    def _ahead(self, x: FloatArray, gamma: FloatArray, offset: FloatArray) -> FloatArray:
+        """The pose now, from the (late) estimate and the commands sent since."""
+        for u in list(self._sent)[1:]:
+            x = step_exact(self.params, x, u, self.dt, gamma, offset)
+        return x
+
+    def _solve(
+        self, x: FloatArray, r: FloatArray, gamma: FloatArray, offset: FloatArray,
+        deadline_s: float | None,
+    ) -> tuple[FloatArray, str, float, bool, StepInfo]:
+        deadline = deadline_s if deadline_s is not None else self.settings.deadline_s
+        t0 = perf_counter()
+        u, info = self.planner.make_step(x, r, gamma, offset)
+        solve_ms = (perf_counter() - t0) * 1e3
+        u = np.asarray(u, dtype=float)
+        p = self._plan
+        if deadline is not None and solve_ms > deadline * 1e3:
+            # too late to use: the command due now is the next one of the previous plan
+            p.counts["deadline"] += 1
+            p.position += 1
+            if p.commands is not None and p.position < len(p.commands):
+                u = p.commands[p.position].copy()
+            else:
+                u = self._ramp_down(self.dt)
+            return u, info.status, solve_ms, True, info
+        p.commands, p.position, p.info = info.planned, 0, info
+        return u, info.status, solve_ms, False, info
+
+    def _ramp_down(self, elapsed: float) -> FloatArray:
+        """The last command moved towards zero at the stop deceleration."""
+        a = self.settings.stop_decel or self.params.max_wheel_accel or 50.0
+        last = self._sent[-1]
+        step = a * max(elapsed, 0.0)
+        return np.sign(last) * np.maximum(np.abs(last) - step, 0.0)
+
+    @staticmethod
+    def _status(gamma: FloatArray, offset: FloatArray) -> str:
+        degraded = bool((np.asarray(gamma) < 1.0).any() or (np.asarray(offset) != 0.0).any())
+        return "degraded" if degraded else "ok"
+
+    def _make_state(
+        self, t: float, x: FloatArray, gamma: FloatArray, offset: FloatArray,
+        out: DetectorOutput | None, info: StepInfo | None,
+    ) -> NavigatorState:
+        det = self._detector
+        if out is None or det is None:
+            probs, mode, kind, dstatus, cov = self._no_probs, 0, "", "none", None
+        else:
+            probs = out.probabilities
+            mode = -1 if out.status == "uncontrollable" else out.decided_mode
+            kind, dstatus = out.kind or "", str(out.status)
+            cov = det.filter_state(out.decided_mode)[1][:3, :3]
+        ref = self.reference
+        return NavigatorState(
+            t=t, estimate=x, covariance=cov, gamma=gamma, offset=offset, probabilities=probs,
+            hypotheses=self._hypotheses, decided_mode=mode, kind=kind, detector_status=dstatus,
+            decision=out.decision if out is not None else None, waypoint_index=ref.index,
+            waypoints_reached=int(ref.reached),
+            plan=None if info is None else info.predicted,
+            planned=None if info is None else info.planned,
+            reference=None if info is None else info.reference, info=info,
+            deadline_misses=self._plan.counts["deadline"],
+            watchdog_stops=self._plan.counts["watchdog"],
+        )  # fmt: skip
