@@ -86,6 +86,9 @@ class ControlStep:
     obstacles_considered, obstacles_dropped : int
         Obstacles the planner kept as constraints of this step, and those within its reach it
         had no room for.
+    covariance : (3, 3) array or None
+        Covariance of the detector's pose estimate (its decided filter) [m^2, m rad, rad^2];
+        None without a detector. With a late sensor it is that of the late estimate.
     """
 
     u: FloatArray
@@ -103,6 +106,7 @@ class ControlStep:
     stop: bool = False
     obstacles_considered: int = 0
     obstacles_dropped: int = 0
+    covariance: FloatArray | None = None
 
 
 @runtime_checkable
@@ -295,6 +299,11 @@ class NMPCController:
             return gamma, offset, len(faults.failed_wheels(t)) >= 2
         return self._ones, self._zeros, False
 
+    def _covariance(self, out: DetectorOutput) -> FloatArray:
+        """Pose covariance (3, 3) of the filter the estimate comes from."""
+        assert self._detector is not None
+        return self._detector.filter_state(out.decided_mode)[1][:3, :3]
+
     @property
     def mission(self) -> Mission:
         if self._mission is None:
@@ -310,14 +319,15 @@ class NMPCController:
             x_hat = self._ahead(x_hat, gamma, offset)
         r = ref.update(x_hat)
         if out is None:
-            probs, mode, kind = self._no_probs, 0, ""
+            probs, mode, kind, cov = self._no_probs, 0, "", None
         else:
             probs = out.probabilities
             mode = -1 if out.status == UNCONTROLLABLE else out.decided_mode
             kind = out.kind or ""
+            cov = self._covariance(out)
         common: dict[str, Any] = dict(
             x_hat=x_hat, gamma=gamma, probabilities=probs, decided_mode=mode, kind=kind,
-            waypoint_index=ref.index,
+            waypoint_index=ref.index, covariance=cov,
         )
         done = ref.done
         if not plan or (done and self.mission.stop_at_goal):

@@ -75,6 +75,9 @@ class SimResult:
         What ``metrics.json`` holds.
     scenario : dict
         The validated scenario (as in its file).
+    covariance : (K, 3, 3) or None
+        Covariance of ``q_est`` (zeros where the controller had no detector); None when not
+        recorded.
     """
 
     mission: Mission
@@ -103,6 +106,7 @@ class SimResult:
     q_end: FloatArray
     metrics: MissionMetrics
     scenario: dict[str, Any] = field(default_factory=dict)
+    covariance: FloatArray | None = None
 
     def __post_init__(self) -> None:
         self.check()
@@ -183,6 +187,8 @@ class SimResult:
                 f"SimResult.hypotheses has {len(self.hypotheses)} labels but probs has "
                 f"{probs.shape[1]} columns"
             )
+        if self.covariance is not None and np.shape(self.covariance) != (K, 3, 3):
+            raise _shape_error("covariance", self.covariance, f"({K}, 3, 3)")
         pred = np.asarray(self.predicted)
         if pred.ndim != 3 or pred.shape[0] != K or pred.shape[2] != 3:
             raise _shape_error("predicted", pred, f"({K}, N+1, 3)")

@@ -37,12 +37,13 @@ class Trace:
     obstacles_dropped: NDArray[np.int64]
     solver_status: list[str]
     decided_kind: list[str]
+    covariance: FloatArray
 
     @classmethod
     def allocate(cls, steps: int, n_wheels: int, n_hypotheses: int, horizon: int = 0) -> Trace:
         """Room for ``steps`` rows. The predicted plans get their room (``horizon`` poses per
         step) when the first one is recorded."""
-        per_step = 12 + 3 * n_wheels + n_hypotheses + 3 * horizon
+        per_step = 21 + 3 * n_wheels + n_hypotheses + 3 * horizon
         if steps * per_step > MAX_LOG_VALUES:
             raise MemoryError(
                 f"a run of {steps} steps would log {steps * per_step * 8 / 2**30:.1f} GiB; "
@@ -58,6 +59,7 @@ class Trace:
             waypoint_index=np.zeros(K, dtype=np.int64),
             obstacles_considered=np.zeros(K, dtype=np.int64),
             obstacles_dropped=np.zeros(K, dtype=np.int64), solver_status=[], decided_kind=[],
+            covariance=np.zeros((K, 3, 3)),
         )  # fmt: skip
 
     def record(self, k: int, t: float, q: FloatArray, s: ControlStep) -> None:
@@ -81,6 +83,8 @@ class Trace:
         self.obstacles_dropped[k] = s.obstacles_dropped
         self.solver_status.append(s.status)
         self.decided_kind.append(s.kind)
+        if s.covariance is not None:
+            self.covariance[k] = s.covariance
 
     def _grow_predicted(self, length: int) -> None:
         """Room for plans of ``length`` poses (the first plan, or a longer one)."""
@@ -112,5 +116,5 @@ class Trace:
             waypoint_index=self.waypoint_index[sl],
             obstacles_considered=self.obstacles_considered[sl],
             obstacles_dropped=self.obstacles_dropped[sl], solver_status=self.solver_status[:k_end],
-            decided_kind=self.decided_kind[:k_end],
+            decided_kind=self.decided_kind[:k_end], covariance=self.covariance[sl],
         )  # fmt: skip
