@@ -214,6 +214,8 @@ class Simulator:
             trace.record(k, t, q, s)
             if s.stop:
                 trace.omega_actual[k] = 0.0
+                for obs in observers:
+                    obs.on_step(k, t, q, s, trace.omega_actual[k])
                 return "uncontrollable", k + 1, None, q
             q_k = q
             q = plant.step(s.u, t)
