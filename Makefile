@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-EXTRAS := dev,mujoco,dask,video,bench
+EXTRAS := dev,mujoco,dask,video,bench,logs
 
 .PHONY: run test install bench lint clean
 
