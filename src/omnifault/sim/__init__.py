@@ -21,6 +21,7 @@ from omnifault.sim.metrics import (
 )
 from omnifault.sim.mission import Mission
 from omnifault.sim.plant import KinematicPlant, Plant, PoseSensor
+from omnifault.sim.recording import RunRecorder, write_result
 from omnifault.sim.result import SimResult
 from omnifault.sim.trace import Trace
 
@@ -39,6 +40,7 @@ __all__ = [
     "Plant",
     "Planner",
     "PoseSensor",
+    "RunRecorder",
     "SimResult",
     "Simulator",
     "SolverMetrics",
@@ -49,4 +51,5 @@ __all__ = [
     "make_detector",
     "make_plant",
     "run_scenario",
+    "write_result",
 ]
