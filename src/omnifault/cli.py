@@ -155,6 +155,7 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "mujoco-rollers": (
         "mujoco_rollers.py", "Roller wheel model against the capsule one: tables, missions, cost."
     ),
+    "mcap": ("mcap_overhead.py", "What writing run.mcap adds to a 60 s mission's wall time."),
 }
 
 
@@ -291,6 +292,16 @@ def run_cmd(
     no_plots: bool = typer.Option(False, "--no-plots", help="Skip the figures."),
     animate: bool = typer.Option(False, "--animate", help="Also write an animation (GIF/MP4)."),
     fmt: str = typer.Option("png", "--format", help="Figure format: png | svg | pdf."),
+    mcap: bool = typer.Option(
+        False, "--mcap", help="Also write run.mcap (ROS 2 topics, for Foxglove) into --out."
+    ),
+    live: bool = typer.Option(
+        False, "--live", help="Serve the topics live to Foxglove (ws://localhost:PORT)."
+    ),
+    port: int = typer.Option(8765, "--port", help="With --live: WebSocket port (1-65535)."),
+    speed: float = typer.Option(
+        1.0, "--speed", help="With --live: simulated seconds per wall-clock second (> 0)."
+    ),
 ) -> None:
     """Run one mission (or one per controller) and print a summary."""
     from omnifault.config import ScenarioError, check_output_dir, with_overrides
@@ -309,26 +320,87 @@ def run_cmd(
             fail(f"--controller must be one of {', '.join(CONTROLLERS)}; got {c!r}")
     if fmt not in ("png", "svg", "pdf"):
         fail(f"--format must be png, svg or pdf; got {fmt!r}")
+    if mcap and out is None:
+        fail("--mcap writes run.mcap into the output directory: give --out DIR")
+    server = _live_server(port, speed) if live else None
     sim = Simulator()
     rows = []
-    for c in ctrls:
-        bar, advance = _bar(f"{sc.name} [{c}]")
-        try:
-            with bar:
-                res = sim.run(sc, controller=c, progress=advance, bound=True)
-        except (MemoryError, ValueError, RuntimeError) as err:
-            fail(f"{sc.name} [{c}]: {err}")
-        rows.append(res.metrics.to_dict())
-        if out is not None:
-            target = out / c if len(ctrls) > 1 else out
-            _save_run(res, target, figures=not no_plots, fmt=fmt, animate=animate)
+    try:
+        for c in ctrls:
+            observers = _live_observers(server, c, sc)
+            bar, advance = _bar(f"{sc.name} [{c}]")
+            try:
+                with bar:
+                    res = sim.run(sc, controller=c, progress=advance, bound=True,
+                                  observers=observers)  # fmt: skip
+            except (MemoryError, ValueError, RuntimeError) as err:
+                fail(f"{sc.name} [{c}]: {err}")
+            rows.append(res.metrics.to_dict())
+            if out is not None:
+                target = out / c if len(ctrls) > 1 else out
+                _save_run(res, target, figures=not no_plots, fmt=fmt, animate=animate, mcap=mcap)
+    finally:
+        if server is not None:
+            server.stop()
     _print_metrics(rows)
 
 
-def _save_run(res: Any, target: Path, *, figures: bool, fmt: str, animate: bool) -> None:
-    """metrics.json, trajectory.csv, figures and the animation of one run, with progress."""
+def _logs_module() -> Any:
+    """:mod:`omnifault.logs` with its optional dependencies, or a clear error."""
+    try:
+        import foxglove  # noqa: F401
+        import rosbags  # noqa: F401
+
+        import omnifault.logs as logs
+    except ImportError as err:
+        fail(f"--mcap and --live need the 'logs' extra (pip install omnifault[logs]): {err}")
+    return logs
+
+
+def _live_server(port: int, speed: float) -> Any:
+    """The live view's server on ``port`` (validated; a port in use is a one-line error)."""
+    logs = _logs_module()
+    try:
+        logs.check_port(port, allow_any=False)
+    except ValueError as err:
+        fail(f"--port: {err}")
+    try:
+        logs.check_speed(speed)
+    except ValueError as err:
+        fail(f"--speed: {err}")
+    try:
+        server = logs.LiveServer(port=port, speed=speed)
+    except logs.LiveServerError as err:
+        fail(str(err))
+    typer.echo(f"live view: {server.url} (Foxglove: Open connection > Foxglove WebSocket; "
+               f"layout: {logs.LAYOUT_FILE})")  # fmt: skip
+    return server
+
+
+def _live_observers(server: Any, controller: str, sc: Any) -> list[Any]:
+    if server is None:
+        return []
+    from omnifault.sim.recording import RunRecorder
+
+    return [RunRecorder(live=server, metadata={"controller": controller,
+                                               "seed": str(sc.noise.seed)})]  # fmt: skip
+
+
+def _save_run(
+    res: Any, target: Path, *, figures: bool, fmt: str, animate: bool, mcap: bool = False
+) -> None:
+    """metrics.json, trajectory.csv, run.mcap (with the matching Foxglove layout), figures and
+    the animation of one run, with progress."""
     try:
         res.save(target)
+        if mcap:
+            _logs_module()
+            from omnifault.logs.layout import write_layout
+            from omnifault.sim.recording import MCAP_NAME, write_result
+
+            write_result(res, target / MCAP_NAME)
+            write_layout(target / "foxglove_layout.json", hypotheses=res.hypotheses,
+                         n_wheels=res.params.n_wheels)  # fmt: skip
         if figures:
             from omnifault.viz import save_figures
 
@@ -447,6 +519,9 @@ def campaign_command(
     compare: str | None = typer.Option(
         None, "--compare", help="With --replay: campaign directory whose row to check against."
     ),
+    mcap: bool = typer.Option(
+        False, "--mcap", help="With --replay: also write run.mcap beside the replay's metrics."
+    ),
     retry_errors: bool = typer.Option(False, "--retry-errors", help="Re-run rows with errors."),
     no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
     no_plots: bool = typer.Option(False, "--no-plots", help="No figures."),
@@ -466,8 +541,10 @@ def campaign_command(
         if runs is not None:
             campaign = campaign.with_runs(runs)
         if replay_id is not None:
+            if mcap:
+                _logs_module()
             results = replay(campaign, replay_id, out, compare_with=compare,
-                             figures=not no_plots)
+                             figures=not no_plots, mcap=mcap)
             bad = False
             for r in results:
                 status = (r.metrics or {}).get("status", "error")

@@ -339,6 +339,7 @@ def replay(
     run_fn: RunFn | None = None,
     compare_with: str | Path | pd.DataFrame | None = None,
     figures: bool = False,
+    mcap: bool = False,
 ) -> list[ReplayResult]:
     """Re-run one campaign row alone (in this process) from its seed.
 
@@ -347,7 +348,8 @@ def replay(
     controller) or ``out_dir/<controller>/``, and ``replay.json`` with the sampled parameters.
     With ``compare_with`` (a campaign directory or results table) each replay is compared with
     the campaign's ``metrics.json`` for that row; wall-clock timings are left out of the check
-    (:data:`~omnifault.campaign.results.MEASURED_METRICS`).
+    (:data:`~omnifault.campaign.results.MEASURED_METRICS`). With ``mcap`` each replay of the
+    simulator also writes ``run.mcap`` (:func:`omnifault.sim.recording.write_result`).
     """
     run, only = parse_run_id(run_id)
     if run >= campaign.spec.runs:
@@ -385,6 +387,10 @@ def replay(
                     error = f"{type(err).__name__}: {err}"
                 else:
                     res.save(target)
+                    if mcap:
+                        from omnifault.sim.recording import MCAP_NAME, write_result
+
+                        write_result(res, target / MCAP_NAME)
                     if figures:
                         from omnifault.viz import save_figures
 

@@ -75,7 +75,9 @@ class LiveServer:
                 context=self.context,
             )
         except RuntimeError as err:
-            raise LiveServerError(f"cannot serve the live view on {host}:{port}: {err}") from None
+            reason = str(err).removeprefix("FoxgloveError: ")
+            msg = f"cannot serve the live view on {host}:{port}: {reason}"
+            raise LiveServerError(msg) from None
         self.host = host
         self._runs = 0
         self._wall0: float | None = None
