@@ -42,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/mujoco_missions.py
 	$(BIN)/python benchmarks/mujoco_rollers.py
 	$(BIN)/python benchmarks/robustness.py
+	$(BIN)/python benchmarks/mcap_overhead.py --libraries
 
 clean:
 	rm -rf $(VENV) out build *.egg-info
