@@ -14,7 +14,7 @@ from _logs import read_with_mcap, read_with_rosbags, short_mission, stamp_ns
 
 from omnifault.logs import TOPICS
 from omnifault.model import wrap_angle
-from omnifault.sim import RunRecorder, Simulator, write_result
+from omnifault.sim import Mission, RunRecorder, Simulator, write_result
 from omnifault.sim.recording import END_METADATA
 
 
@@ -173,3 +173,26 @@ def test_an_uncontrollable_run_logs_its_last_step_as_an_error(tmp_path: Path) ->
     assert last.message == "uncontrollable: a wheel failed besides wheel 3; stopped"
     values = {kv.key: kv.value for kv in last.values}
     assert values["decided_mode"] == "-1" and values["failed_wheels"] == "3"
+
+
+def test_control_steps_carry_the_decided_filters_pose_covariance() -> None:
+    sc = short_mission(duration=6.0, faults=[{"wheel": 2, "time": 2.0, "kind": "locked"}])
+    sim = Simulator()
+    ctrl = sim.make_controller("fault-aware", Mission.from_scenario(sc))
+    seen: list[tuple[int, np.ndarray, np.ndarray]] = []
+
+    class Check:
+        def on_start(self, mission, hypotheses) -> None: ...
+
+        def on_step(self, k, t, q, step, w) -> None:
+            slot = ctrl.detector.output().decided_mode
+            want = ctrl.detector.filter_state(slot)[1][:3, :3]
+            seen.append((step.decided_mode, step.covariance, want))
+
+        def on_end(self, status) -> None: ...
+
+    res = sim.run(sc, controller=ctrl, observers=[Check()])
+    assert {m for m, _, _ in seen} == {0, 2}
+    for _, got, want in seen:
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(res.covariance, np.array([c for _, c, _ in seen]))

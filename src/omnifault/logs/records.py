@@ -198,14 +198,6 @@ class StepBatch:
                 return None
             return np.array(values, dtype=float)
 
-        plans = [r.plan for r in records]
-        plan = None
-        if any(p is not None for p in plans):
-            n = max(len(p) for p in plans if p is not None)
-            plan = np.full((len(records), n, 3), np.nan)
-            for i, p in enumerate(plans):
-                if p is not None:
-                    plan[i, : len(p)] = p
         H = len(records[0].probabilities)
         return cls(
             t=np.array([r.t for r in records], dtype=float),
@@ -217,8 +209,22 @@ class StepBatch:
             waypoint_index=np.array([r.waypoint_index for r in records], dtype=np.int64),
             kind=[r.kind for r in records], status=[r.status for r in records],
             covariance=stack("covariance"), twist_hat=stack("twist_hat"), q_true=stack("q_true"),
-            twist_true=stack("twist_true"), omega_actual=stack("omega_actual"), plan=plan,
+            twist_true=stack("twist_true"), omega_actual=stack("omega_actual"),
+            plan=stack_plans([r.plan for r in records]),
         )  # fmt: skip
+
+
+def stack_plans(plans: Sequence[ArrayLike | None]) -> FloatArray | None:
+    """Plans ``(B, N+1, 3)``, NaN rows where a period had none (None: no plan at all)."""
+    if all(p is None for p in plans):
+        return None
+    arrays = [None if p is None else np.asarray(p, dtype=float) for p in plans]
+    n = max(len(p) for p in arrays if p is not None)
+    out = np.full((len(arrays), n, 3), np.nan)
+    for i, p in enumerate(arrays):
+        if p is not None:
+            out[i, : len(p)] = p
+    return out
 
 
 def slug(label: str) -> str:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from omnifault.logs import LiveServer, RobotScene, RunLogger, StepBatch, StepRecord
+from omnifault.logs.records import stack_plans
 from omnifault.model import body_twist
 from omnifault.sim.controllers import ControlStep
 from omnifault.sim.mission import Mission
@@ -92,20 +93,8 @@ class _Pending:
             covariance=None if any(c is None for c in cov) else np.array(cov),
             twist_hat=np.atleast_2d(body_twist(p, U.T, np.array(g).T).T),
             q_true=np.array(q), twist_true=np.atleast_2d(body_twist(p, W.T).T), omega_actual=W,
-            plan=_stack_plans(plan),
+            plan=stack_plans(plan),
         )  # fmt: skip
-
-
-def _stack_plans(plans: tuple[Any, ...]) -> FloatArray | None:
-    """Plans ``(B, N+1, 3)``, NaN rows where a period had none (None: no plan at all)."""
-    if all(p is None for p in plans):
-        return None
-    n = max(len(p) for p in plans if p is not None)
-    out = np.full((len(plans), n, 3), np.nan)
-    for i, p in enumerate(plans):
-        if p is not None:
-            out[i, : len(p)] = p
-    return out
 
 
 class RunRecorder:

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from omnifault.logs.records import slug
 from omnifault.model import Fault, Obstacle, RobotParams
 from omnifault.sim.metrics import MissionMetrics
 from omnifault.sim.mission import Mission
@@ -211,7 +212,8 @@ class SimResult:
         for j in range(n):
             cols[f"omega_actual_{j + 1}"] = self.omega_actual[:, j]
         for h, label in enumerate(self.hypotheses):
-            cols[f"p_{_slug(label)}"] = self.probs[:, h]
+            # the keys of the mode probabilities in /diagnostics too
+            cols[f"p_{slug(label)}"] = self.probs[:, h]
         cols["decided_mode"] = self.decided_mode
         cols["decided_kind"] = self.decided_kind
         for j in range(n):
@@ -242,7 +244,3 @@ class SimResult:
 
 def _shape_error(name: str, value: Any, expected: str) -> ValueError:
     return ValueError(f"SimResult.{name} must have shape {expected}, got {np.shape(value)}")
-
-
-def _slug(label: str) -> str:
-    return "".join(c if c.isalnum() else "_" for c in label.lower()).strip("_")
