@@ -159,6 +159,7 @@ def make_result(
         obstacles_considered=np.full(K, len(obs), dtype=np.int64),
         obstacles_dropped=np.zeros(K, dtype=np.int64),
         q_end=q[-1].copy(),
+        covariance=np.tile(np.eye(3) * 1e-4, (K, 1, 1)),
         metrics=metrics,
         scenario={"waypoint_tolerance": 0.1},
     )

@@ -467,6 +467,7 @@ def replay(
     compare_with: str | Path | pd.DataFrame | None = None,
     figures: bool = False,
     fmt: str = "png",
+    mcap: bool = False,
 ) -> list[ReplayResult]:
     """Re-run one campaign row alone (in this process) from its seed.
 
@@ -477,7 +478,8 @@ def replay(
     the campaign's ``metrics.json`` for that row; wall-clock timings are left out of the check
     (:data:`~omnifault.campaign.results.MEASURED_METRICS`). A ``compare_with`` of another
     campaign is refused (:class:`CampaignError`: ``DIR holds campaign X, not Y``) before
-    anything runs or is written.
+    anything runs or is written. With ``mcap`` each replay of the
+    simulator also writes ``run.mcap`` (:func:`omnifault.sim.recording.write_result`).
     """
     run, only = parse_run_id(run_id)
     if run >= campaign.spec.runs:
@@ -513,6 +515,10 @@ def replay(
                     error = f"{type(err).__name__}: {err}"
                 else:
                     res.save(target)
+                    if mcap:
+                        from omnifault.sim.recording import MCAP_NAME, write_result
+
+                        write_result(res, target / MCAP_NAME)
                     if figures:
                         from omnifault.viz import save_figures
 

@@ -83,6 +83,9 @@ class ControlStep:
     obstacles_considered, obstacles_dropped : int
         Obstacles the planner kept as constraints of this step, and those within its reach it
         had no room for.
+    covariance : (3, 3) array or None
+        Covariance of the detector's pose estimate (its decided filter) [m^2, m rad, rad^2];
+        None without a detector. With a late sensor it is that of the late estimate.
     """
 
     u: FloatArray
@@ -100,6 +103,7 @@ class ControlStep:
     stop: bool = False
     obstacles_considered: int = 0
     obstacles_dropped: int = 0
+    covariance: FloatArray | None = None
 
 
 @runtime_checkable
@@ -246,7 +250,7 @@ class NMPCController:
         common: dict[str, Any] = dict(
             x_hat=st.estimate, gamma=st.gamma, probabilities=st.probabilities,
             decided_mode=st.decided_mode, kind=st.kind, waypoint_index=st.waypoint_index,
-            done=done,
+            covariance=st.covariance, done=done,
         )
         if cmd.status == "done" and not nav.hold_at_goal or not plan:
             return ControlStep(u=cmd.wheel_speeds, status=DONE, solve_ms=0.0, **common)
