@@ -10,6 +10,8 @@ from __future__ import annotations
 import re
 from typing import Any
 
+from omnifault.model.validation import printable
+
 Token = str | int  # a mapping key or a list index
 WILDCARD = "*"
 
@@ -77,14 +79,14 @@ def expand_path(path: str, data: Any) -> list[str]:
             out.append(done)
             return
         tok = tokens[i]
-        here = format_path(list(done)) or "the scenario"
+        here = printable(format_path(list(done))) or "the scenario"
         if isinstance(tok, str):
             if not isinstance(node, dict):
                 raise PathError(
                     f"path {path!r}: {here} is a {_kind(node)}, it has no field {tok!r}"
                 )
             if tok not in node:
-                fields = ", ".join(sorted(node)) or "none"
+                fields = ", ".join(sorted(printable(k) for k in node)) or "none"
                 raise PathError(
                     f"path {path!r}: {here} has no field {tok!r} (fields: {fields})"
                 )

@@ -12,6 +12,7 @@ import yaml
 from pydantic import ValidationError
 
 from omnifault.config.scenario import Scenario
+from omnifault.model.validation import printable
 
 #: Largest scenario or campaign file read [bytes] (a scenario at every limit of
 #: :mod:`omnifault.config.scenario` fits in far less).
@@ -30,12 +31,13 @@ def _dotted(loc: tuple[Any, ...]) -> str:
     """``("faults", 0, "time")`` -> ``faults[0].time``."""
     out = ""
     for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+        name = printable(part)
+        out += f"[{name}]" if isinstance(part, int) else (f".{name}" if out else name)
     return out
 
 
 def _short(value: Any, limit: int = 60) -> str:
-    text = repr(value)
+    text = printable(repr(value))
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 

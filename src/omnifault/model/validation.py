@@ -115,3 +115,12 @@ def measurement_or_none(z: ArrayLike | None) -> FloatArray | None:
     if not np.isfinite(v).all():
         return None
     return v
+
+
+def printable(text: object) -> str:
+    """``str(text)`` with control characters escaped (``\\n`` as ``\\\\n``): user-supplied names
+    inside a one-line message stay on one line."""
+    s = str(text)
+    if s.isprintable():
+        return s
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in s)
