@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import importlib
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
 import pytest
+from hypothesis import settings
+
+# property tests draw the same examples on every run (a CI run cannot fail on a new draw);
+# HYPOTHESIS_PROFILE=explore searches afresh
+settings.register_profile("repeatable", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 #: The source repository's benchmark scripts (they import each other by name).
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
