@@ -156,7 +156,7 @@ def test_locked_wheel_mission_completes_on_the_physics_plant(sim, wheel):
     sc = scenario_from_dict(short_mission(wheel, "locked"))
     assert sc.plant.type == "mujoco"
     res = sim.run(sc, controller="fault-aware")
-    m = res.metrics
+    m = res.metrics.to_dict()
     assert m["status"] == "completed"
     assert m["waypoints_reached"] == 2
     det = m["detection"]
@@ -175,7 +175,7 @@ def test_locked_wheel_mission_completes_on_the_physics_plant(sim, wheel):
 @pytest.mark.parametrize("wheel", [1, 3])
 def test_free_spinning_wheel_isolated_adopted_and_mission_completed(sim, wheel):
     res = sim.run(short_mission(wheel, "free"), controller="fault-aware")
-    m = res.metrics
+    m = res.metrics.to_dict()
     det = m["detection"]
     assert det["detected"] and det["wheel"] == wheel and det["false_alarms"] == 0
     # a free wheel shows later than a locked one (it coasts), but within a few seconds
@@ -192,7 +192,7 @@ def test_free_spinning_wheel_isolated_adopted_and_mission_completed(sim, wheel):
 
 def test_free_spinning_wheel_without_its_hypothesis_is_stopped_as_a_second_fault(sim):
     res = sim.run(short_mission(1, "free", {"watch_free_wheel": False}), controller="fault-aware")
-    m = res.metrics
+    m = res.metrics.to_dict()
     assert m["detection"]["wheel"] == 1
     assert m["status"] == "uncontrollable"
     assert m["waypoints_reached"] < 2

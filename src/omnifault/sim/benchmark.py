@@ -50,7 +50,7 @@ def run_mission_benchmark(repeats: int = 5, controller: str = "fault-aware") -> 
         "median_s": med,
         "max_s": max(walls),
         "ms_per_step": med / res.n_steps * 1e3,
-        "solver_median_ms": res.metrics["solver"]["median_ms"],
+        "solver_median_ms": res.metrics.solver.median_ms,
         "target_s": TARGET_S,
         "meets_target": med <= TARGET_S,
         "load_average": os.getloadavg(),
