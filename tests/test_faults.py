@@ -58,6 +58,8 @@ def test_double_fault_is_representable() -> None:
         ({"wheel": 1, "kind": "partial", "gamma": 0.0}, "strictly between"),
         ({"wheel": 1, "kind": "locked", "gamma": 0.5}, "neither"),
         ({"wheel": 1, "kind": "partial", "gamma": 0.5, "value": 1.0}, "not 'value'"),
+        ({"wheel": 1, "time": 2.0, "until": 2.0}, "after its onset"),
+        ({"wheel": 1, "time": 2.0, "until": float("inf")}, "after its onset"),
     ],
 )
 def test_bad_fault_rejected(kwargs: dict[str, object], msg: str) -> None:
@@ -70,3 +72,44 @@ def test_schedule_rejects_out_of_range_and_duplicates() -> None:
         FaultSchedule([Fault(4)], n_wheels=3)
     with pytest.raises(ValueError, match="more than one fault"):
         FaultSchedule([Fault(1, 1.0), Fault(1, 2.0)], n_wheels=3)
+
+
+def test_transient_fault_acts_from_onset_to_end() -> None:
+    s = FaultSchedule([Fault(2, 5.0, "locked", until=6.0)], n_wheels=3)
+    assert s.apply([1.0, 2.0, 3.0], 4.9).tolist() == [1.0, 2.0, 3.0]
+    assert s.apply([1.0, 2.0, 3.0], 5.0).tolist() == [1.0, 0.0, 3.0]
+    assert s.apply([1.0, 2.0, 3.0], 5.99).tolist() == [1.0, 0.0, 3.0]
+    assert s.apply([1.0, 2.0, 3.0], 6.0).tolist() == [1.0, 2.0, 3.0]
+    assert s.change_times() == (5.0, 6.0)
+    assert s.failed_wheels(6.5) == ()
+
+
+def test_kinematic_plant_releases_a_jammed_wheel_mid_period() -> None:
+    from omnifault.model import RobotParams, step_exact
+    from omnifault.sim.plant import KinematicPlant
+
+    p = RobotParams()
+    s = FaultSchedule([Fault(1, 0.0, "locked", until=0.05)], n_wheels=3)
+    plant = KinematicPlant(p, s, 0.1, np.random.default_rng(0))
+    plant.reset(np.zeros(3))
+    w = np.array([4.0, -2.0, 1.0])
+    q = plant.step(w, 0.0)
+    # first half with wheel 1 locked, second half healthy
+    half = step_exact(p, np.zeros(3), w * [0.0, 1.0, 1.0], 0.05)
+    np.testing.assert_allclose(q, step_exact(p, half, w, 0.05), atol=1e-12)
+    np.testing.assert_allclose(plant.last_omega_actual, w * [0.5, 1.0, 1.0])
+
+
+@pytest.mark.parametrize(
+    ("until", "msg"),
+    [(9.0, "until = 9.0 s must be after the onset"), (99.0, r"faults\[0\].until = 99.0 s")],
+)
+def test_scenario_fault_end_validated(until: float, msg: str) -> None:
+    from omnifault.config import ScenarioError, load_scenario, scenario_from_dict
+
+    d = load_scenario("paper").model_dump(mode="json")
+    d["faults"] = [{"wheel": 3, "time": 10.0, "kind": "locked", "until": until}]
+    with pytest.raises(ScenarioError, match=msg):
+        scenario_from_dict(d)
+    d["faults"][0]["until"] = 11.0
+    assert scenario_from_dict(d).fault_list()[0].until == 11.0

@@ -112,14 +112,21 @@ class FaultConfig(Strict):
     kind: FaultKind = Field(FaultKind.LOCKED, strict=False)
     value: float | None = Field(None, description="stuck speed [rad/s] (kind: stuck)")
     gamma: float | None = Field(None, description="remaining effectiveness (kind: partial)")
+    until: float | None = Field(
+        None, description="end of a transient fault [s] (> time); null: permanent"
+    )
 
     @model_validator(mode="after")
     def _consistent(self) -> FaultConfig:
+        if self.until is not None and self.until <= self.time:
+            raise ValueError(
+                f"until = {self.until} s must be after the onset time = {self.time} s"
+            )
         self.to_fault()
         return self
 
     def to_fault(self) -> Fault:
-        return Fault(self.wheel, self.time, self.kind, self.value, self.gamma)
+        return Fault(self.wheel, self.time, self.kind, self.value, self.gamma, self.until)
 
 
 class NoiseConfig(Strict):
@@ -222,6 +229,11 @@ class Scenario(Strict):
             if f.time >= self.duration:
                 raise ValueError(
                     f"faults[{i}].time = {f.time} s is not before the end of the mission "
+                    f"(duration {self.duration} s)"
+                )
+            if f.until is not None and f.until > self.duration:
+                raise ValueError(
+                    f"faults[{i}].until = {f.until} s is after the end of the mission "
                     f"(duration {self.duration} s)"
                 )
             if f.value is not None and abs(f.value) > self.robot.max_wheel_speed:

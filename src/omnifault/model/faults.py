@@ -12,6 +12,9 @@ A fault maps the commanded wheel speed ``omega_j`` to the actual one:
 
 In vector form the actual speeds are ``gamma * omega + offset`` (see
 :func:`omnifault.model.kinematics.actual_wheel_speeds`).
+
+A fault is permanent unless it has an end time ``until`` [s]: a transient jam (the wheel blocks
+at ``time`` and turns again at ``until``). The plants release the wheel at ``until``.
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ class Fault:
         Stuck speed [rad/s] (``stuck`` only).
     gamma : float, optional
         Remaining effectiveness in (0, 1) (``partial`` only).
+    until : float, optional
+        End time [s] of a transient fault (> ``time``); ``None``: permanent.
     """
 
     wheel: int
@@ -57,6 +62,7 @@ class Fault:
     kind: FaultKind = FaultKind.LOCKED
     value: float | None = None
     gamma: float | None = None
+    until: float | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -71,6 +77,14 @@ class Fault:
             raise ValueError(f"fault wheel is 1-based and must be >= 1, got {self.wheel}")
         if not math.isfinite(self.time) or self.time < 0:
             raise ValueError(f"fault time must be a finite number >= 0 s, got {self.time}")
+        if self.until is not None and (
+            isinstance(self.until, bool) or not math.isfinite(self.until)
+            or self.until <= self.time
+        ):  # fmt: skip
+            raise ValueError(
+                f"fault until must be a finite end time after its onset ({self.time} s), "
+                f"got {self.until}"
+            )
         if kind is FaultKind.STUCK:
             if self.value is None or not math.isfinite(self.value):
                 raise ValueError(f"a stuck fault needs a finite value [rad/s], got {self.value}")
@@ -90,6 +104,10 @@ class Fault:
     def index(self) -> int:
         """0-based wheel index."""
         return int(self.wheel) - 1
+
+    def active_at(self, t: float) -> bool:
+        """The fault acts at time ``t`` [s]: from its onset, before its end (if any)."""
+        return self.time <= t + 1e-12 and (self.until is None or t + 1e-12 < self.until)
 
     @property
     def effectiveness(self) -> float:
@@ -157,8 +175,13 @@ class FaultSchedule:
         object.__setattr__(self, "n_wheels", n_wheels)
 
     def active(self, t: float) -> tuple[Fault, ...]:
-        """Faults whose onset is at or before ``t``."""
-        return tuple(f for f in self.faults if f.time <= t + 1e-12)
+        """Faults acting at ``t``: onset at or before ``t``, end (if any) after it."""
+        return tuple(f for f in self.faults if f.active_at(t))
+
+    def change_times(self) -> tuple[float, ...]:
+        """Times [s] at which the set of active faults changes (onsets and ends), sorted."""
+        ends = [f.until for f in self.faults if f.until is not None]
+        return tuple(sorted({f.time for f in self.faults} | set(ends)))
 
     def vectors(self, t: float) -> tuple[FloatArray, FloatArray]:
         """``(gamma, offset)`` in force at time ``t``."""

@@ -369,12 +369,13 @@ class MujocoPlant:
 
     def _segments(self, t: float) -> list[tuple[float, int]]:
         """``(start time, physics steps)`` of the parts of the period ``[t, t + dt)`` between
-        fault onsets: a fault acts from the first physics step at or after its onset."""
+        fault onsets and ends: a fault acts from the first physics step at or after its onset
+        (and ends at the first one at or after its end)."""
         h = self.dt / self.substeps
         cuts = sorted({
-            math.ceil((f.time - t) / h - 1e-9)
-            for f in self.faults.faults
-            if t + 1e-12 < f.time < t + self.dt - 1e-12
+            math.ceil((c - t) / h - 1e-9)
+            for c in self.faults.change_times()
+            if t + 1e-12 < c < t + self.dt - 1e-12
         } - {0, self.substeps})
         bounds = [0, *cuts, self.substeps]
         return [(t + a * h, b - a) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]

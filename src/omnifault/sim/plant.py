@@ -154,9 +154,9 @@ class KinematicPlant:
 
     def _segments(self, t: float) -> list[tuple[float, float]]:
         """``(start, length)`` of the parts of ``[t, t + dt)`` between fault onsets: a fault
-        acts from its onset, also in the middle of a control period."""
+        acts from its onset (and ends at its end), also in the middle of a control period."""
         inside = [
-            f.time for f in self.faults.faults if t + 1e-12 < f.time < t + self.dt - 1e-12
+            c for c in self.faults.change_times() if t + 1e-12 < c < t + self.dt - 1e-12
         ]
         if not inside:
             return [(t, self.dt)]
