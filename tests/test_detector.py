@@ -12,7 +12,15 @@ from pydantic import ValidationError
 
 from omnifault.estimation import DetectorSettings, FaultDetector, score_detection
 from omnifault.estimation.detector import apply_floor
-from omnifault.model import Fault, FaultSchedule, RobotParams, step_exact, wrap_angle
+from omnifault.model import (
+    Fault,
+    FaultSchedule,
+    RobotParams,
+    calibrated_twist,
+    se2_exp,
+    step_exact,
+    wrap_angle,
+)
 
 P3 = RobotParams()
 DT = 0.1
@@ -81,16 +89,29 @@ def test_floor_keeps_a_distribution(raw, eps):
         np.testing.assert_allclose(r_out, r_in, atol=1e-9)
 
 
+def capped_evidence(ll: np.ndarray, cap: float) -> np.ndarray:
+    """The per-sample cap against the healthy (decided) hypothesis 0: the hypotheses above it
+    lowered together until the best is ``cap`` above it, none below it."""
+    excess = ll.max() - ll[0] - cap
+    if excess <= 0:
+        return ll
+    return np.where(ll <= ll[0], ll, np.maximum(ll - excess, ll[0]))
+
+
 def test_log_domain_bank_equals_direct_product():
     """Without floor and freeze the probabilities are eq. 25: prior times the product of the
-    filters' likelihoods, normalised (checked over a short run with a fault)."""
-    s = DetectorSettings(probability_floor=0.0, freeze_kl=0.0)
+    filters' likelihoods, normalised (checked over a short run with a fault). The likelihood of
+    a sample is the filter's, capped at ``max_sample_evidence * h`` nats above the decided
+    filter's (no sample decides alone); the Huber tail is off here."""
+    s = DetectorSettings(probability_floor=0.0, freeze_kl=0.0, huber_nis=None)
     det, outs = run(exciting, 3.0, [Fault(wheel=2, time=1.5)], seed=4, settings=s)
+    cap = s.max_sample_evidence * det.decision_log_odds
     prior = np.array([1 - 3e-6, 1e-6, 1e-6, 1e-6])
     lik = np.ones(4)
     checked = 0
     for out in outs:
-        lik = lik * np.exp(out.log_likelihoods)  # direct product, no logs
+        ll = capped_evidence(out.log_likelihoods, cap)
+        lik = lik * np.exp(ll)  # direct product, no logs
         direct = prior * lik / np.sum(prior * lik)
         if out.new_decision:
             # decided on what the direct product says; the bank is re-based from here on
@@ -103,14 +124,17 @@ def test_log_domain_bank_equals_direct_product():
 
 
 def test_markov_prior_matches_hand_computation():
-    s = DetectorSettings(probability_model="markov", switch_probability=3e-3, freeze_kl=0.0)
+    s = DetectorSettings(probability_model="markov", switch_probability=3e-3, freeze_kl=0.0,
+                         huber_nis=None)
     det, outs = run(exciting, 1.0, seed=1, settings=s)
+    cap = s.max_sample_evidence * det.decision_log_odds
     H = 4
     p = np.array([1 - 3 * 1e-3, 1e-3, 1e-3, 1e-3])  # initial: switch probability / (H - 1)
     Pi = np.full((H, H), 1e-3)
     np.fill_diagonal(Pi, 1 - 3e-3)
     for out in outs:
-        p = (Pi.T @ p) * np.exp(out.log_likelihoods)
+        ll = capped_evidence(out.log_likelihoods, cap)
+        p = (Pi.T @ p) * np.exp(ll)
         p = p / p.sum()
         np.testing.assert_allclose(out.probabilities, p, rtol=1e-9)
 
@@ -160,7 +184,10 @@ def test_nan_or_missing_measurement_is_skipped():
     # a skipped step carries the prediction and leaves the probabilities unchanged
     np.testing.assert_array_equal(outs[10].probabilities, outs[9].probabilities)
     before = outs[9].x_hat
-    expected = np.asarray(step_exact(P3, before, w, DT))
+    # the prediction runs through the calibration estimate in force (1 when exact)
+    cal = outs[9]
+    twist = calibrated_twist(P3, w, cal.calibration_scale, 1.0 / cal.calibration_body_scale)
+    expected = np.asarray(se2_exp(before, twist, DT))
     np.testing.assert_allclose(outs[10].x_hat, expected, atol=1e-12)
     out = det.step(w, np.array([np.nan, 0.0, 0.0]))
     assert not out.updated and det.skipped_updates == 4
@@ -174,7 +201,8 @@ def test_double_fault_reported_uncontrollable():
     assert wheels == [1, 3]
     first, second = det.decisions
     assert 5.0 <= first.time_s <= 6.0
-    assert 12.0 <= second.time_s <= 13.5
+    # a second fault holds the threshold for second_fault_confirm_samples (1 s) first
+    assert 12.0 + 0.1 * det.settings.second_fault_confirm_samples <= second.time_s <= 14.5
     assert outs[-1].status == "uncontrollable"
     assert any(o.status == "fault" for o in outs)
     np.testing.assert_allclose(outs[-1].gamma_hat, [0.0, 1.0, 0.0], atol=1e-12)

@@ -119,7 +119,7 @@ def test_classify_snaps_and_names():
 
 
 def test_status_enum_is_the_status_strings():
-    assert STATUSES == ("healthy", "fault", "undetermined", "uncontrollable")
+    assert STATUSES == ("healthy", "fault", "undetermined", "uncontrollable", "recovered")
     assert [s.value for s in DetectorStatus] == list(STATUSES)
     assert DetectorStatus.FAULT == "fault"
     assert f"{DetectorStatus.UNCONTROLLABLE}" == "uncontrollable"

@@ -21,7 +21,8 @@ METRIC_KEYS = [
     "waypoints_total", "time_to_goal_s", "tracking_rmse_m", "min_clearance_m", "collisions",
     "faults", "detection", "solver", "wall_time_s",
 ]
-DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind"]
+DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind",
+                  "kind_confidence", "decisions", "rejected_samples", "calibration"]
 SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks"]
 
 

@@ -56,6 +56,11 @@ def _sym(M: ca.SX) -> ca.SX:
     return 0.5 * (M + M.T)
 
 
+def _nominal_calibration(n: int) -> tuple[ca.DM, ca.DM, ca.DM]:
+    """``(wheel_scale, yaw_scale, covariance)`` of a robot exactly as modelled."""
+    return ca.DM.ones(n), ca.DM.ones(1), ca.DM.zeros(n + 1, n + 1)
+
+
 def _predict_sym(
     kin: ca.Function,
     n: int,
@@ -69,15 +74,22 @@ def _predict_sym(
     qfloor: ca.SX,
     qth: ca.SX,
     dt: ca.SX,
+    cal: tuple[ca.SX | ca.DM, ca.SX | ca.DM, ca.SX | ca.DM],
 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Prediction of one filter: ``(x_pred, P_pred, F, Q, actual wheel speeds)``."""
+    """Prediction of one filter: ``(x_pred, P_pred, F, Q, actual wheel speeds)``.
+
+    ``kin`` is :attr:`omnifault.model.CasadiKinematics.calibrated_jacobians`; ``cal`` the
+    calibration in force ``(wheel_scale (n), yaw_scale, its covariance (n+1, n+1))``, taken as
+    known, its uncertainty added to the process noise ``C Pcal C^T``.
+    """
     base = g * omega + o
     a = base + s * (x[3] * omega + x[4] - base)
-    qn, Jq, Ja = kin(x[0:3], a, ca.DM.ones(n), ca.DM.zeros(n), dt)
+    k, b, Pcal = cal
+    qn, Jq, Ja, C = kin(x[0:3], a, k, b, dt)
     xn = ca.vertcat(qn, x[3], x[4])
     top = ca.horzcat(Jq, ca.mtimes(Ja, s * omega), ca.mtimes(Ja, s))
     F = ca.vertcat(top, ca.horzcat(ca.DM.zeros(2, 3), ca.DM.eye(2)))
-    Qq = ca.mtimes([Ja, ca.diag(qw), Ja.T]) + ca.diag(qfloor)
+    Qq = ca.mtimes([Ja, ca.diag(qw), Ja.T]) + ca.diag(qfloor) + ca.mtimes([C, Pcal, C.T])
     Qth = ca.diag(qth) * ca.sum1(s)
     Q = ca.diagcat(Qq, Qth)
     Pn = _sym(ca.mtimes([F, P, F.T]) + Q)
@@ -137,12 +149,12 @@ def _separations_sym(
     a_ref = ca.mtimes(ca.horzcat(*act), ref)
     S_ref = ca.reshape(ca.mtimes(ca.horzcat(*S_all), ref), 3, 3)
     Sinv, logdet_ref = chol3_inv(S_ref)
-    ones, zeros = ca.DM.ones(n), ca.DM.zeros(n)
-    q_ref_next = kin(Xref[0:3], a_ref, ones, zeros, a["dt"])[0]
+    k, b = a["kcal"], a["bcal"]
+    q_ref_next = kin(Xref[0:3], a_ref, k, b, a["dt"])[0]
     sep, lsep = [], []
     for h in range(H):
         a_nom = a["Gnom"][:, h] * a["omega"] + a["Onom"][:, h]
-        qh, _Jq, Ja = kin(Xref[0:3], a_nom, ones, zeros, a["dt"])
+        qh, _Jq, Ja, _C = kin(Xref[0:3], a_nom, k, b, a["dt"])
         d = qh - q_ref_next
         d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
         quad = ca.mtimes([d.T, Sinv, d])
@@ -167,7 +179,9 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     measurement variances, ``ref (H)`` one-hot decided hypothesis, ``Gnom, Onom (n,H)`` nominal
     fault vectors of each hypothesis (its parameters at their prior mean) for the separation,
     ``thvar (2)`` prior variances of ``g, o``, ``rel`` the relative wheel-speed error: the
-    wheel-speed variances in force are ``qw + (rel * omega)^2``.
+    wheel-speed variances in force are ``qw + (rel * omega)^2``; ``kcal (n)``, ``bcal`` and
+    ``Pcal ((n+1)^2)`` the calibration in force (wheel scales, yaw scale, their covariance),
+    shared by every filter (:mod:`omnifault.estimation.calibration`).
 
     Packed outputs: predicted ``Xp, Pp``, updated ``Xu, Pu``, innovations ``E (3,H)``,
     ``S (9,H)``, ``NIS, LL (1,H)``, ``SEP (1,H)``: the KL divergence [nats]
@@ -177,11 +191,12 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     ``1/2 d^T S^-1 d`` (what a wheel locked at the prior mean would show).
     """
     n = params.n_wheels
-    kin = casadi_kinematics(params).step_jacobians
+    kin = casadi_kinematics(params).calibrated_jacobians
     inp = Layout.of(
         _common_inputs(n, H)
         + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Gnom", n, H), ("Onom", n, H),
-           ("thvar", 2, 1), ("rel", 1, 1)]
+           ("thvar", 2, 1), ("rel", 1, 1), ("kcal", n, 1), ("bcal", 1, 1),
+           ("Pcal", (n + 1) ** 2, 1)]
     )
     v = ca.SX.sym("inp", inp.size)
     a = inp.symbols(v)
@@ -190,12 +205,13 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
     qw = a["qw"] + rel_w * rel_w
     outs: dict[str, list[ca.SX]] = {k: [] for k in ["Xp", "Pp", "Xu", "Pu", "E", "S", "NIS", "LL"]}
     act = []
+    cal = (a["kcal"], a["bcal"], _sym(ca.reshape(a["Pcal"], n + 1, n + 1)))
     for h in range(H):
         x = a["X"][:, h]
         P = ca.reshape(a["P"][:, h], NX, NX)
         xn, Pn, _F, _Q, ah = _predict_sym(
             kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], qw,
-            a["qfloor"], a["qth"][:, h], a["dt"],
+            a["qfloor"], a["qth"][:, h], a["dt"], cal,
         )
         xu, Pu, e, S, nis, ll = _update_sym(xn, Pn, a["z"], a["r2"])
         for key, val in zip(
@@ -229,14 +245,14 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
 def predict_function(params: RobotParams) -> Compiled:
     """Prediction of one filter; outputs ``x (5), P (25), F (25), Q (25), a (n)``."""
     n = params.n_wheels
-    kin = casadi_kinematics(params).step_jacobians
+    kin = casadi_kinematics(params).calibrated_jacobians
     inp = Layout.of(_common_inputs(n, 1))
     v = ca.SX.sym("inp", inp.size)
     a = inp.symbols(v)
     P = ca.reshape(a["P"], NX, NX)
     xn, Pn, F, Q, act = _predict_sym(
         kin, n, a["X"], P, a["omega"], a["G"], a["O"], a["Sel"], a["qw"], a["qfloor"], a["qth"],
-        a["dt"],
+        a["dt"], _nominal_calibration(n),
     )
     out = Layout.of([("x", NX, 1), ("P", NX * NX, 1), ("F", NX * NX, 1), ("Q", NX * NX, 1),
                      ("a", n, 1)])
@@ -258,3 +274,53 @@ def update_function() -> Compiled:
     fun = ca.Function("ekf_update", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
     return Compiled(fun, inp, out)
 
+
+
+@lru_cache(maxsize=32)
+def calibration_function(params: RobotParams) -> Compiled:
+    """One predict + update step of the calibration filter (:mod:`.calibration`).
+
+    State ``[x, y, phi, k_1..k_n, b]``: the pose, each wheel's true over nominal radius ``k_i``
+    and the yaw scale ``b`` (nominal over true body radius), driven by the decided model's
+    actual wheel speeds ``G * omega + O``. Packed inputs: ``X (3+n+1)``, ``P``, ``omega, G, O,
+    qw (n)``, ``qfloor (3)``, ``qcal (n+1)`` random-walk variances of the parameters per
+    sample, ``dt``, ``z (3)``, ``r2 (3)``, ``learn (n+1)``: 1 where a parameter may learn from
+    this sample, 0 where its row of the gain is zeroed (the Joseph form keeps ``P`` right for
+    that gain). Outputs: predicted ``Xp, Pp``, updated ``Xu, Pu``, ``NIS``, ``LL``.
+    """
+    n = params.n_wheels
+    m = 3 + n + 1
+    kin = casadi_kinematics(params).calibrated_jacobians
+    inp = Layout.of(
+        [("X", m, 1), ("P", m * m, 1), ("omega", n, 1), ("G", n, 1), ("O", n, 1), ("qw", n, 1),
+         ("qfloor", 3, 1), ("qcal", n + 1, 1), ("dt", 1, 1), ("z", 3, 1), ("r2", 3, 1),
+         ("learn", n + 1, 1)]
+    )
+    v = ca.SX.sym("inp", inp.size)
+    a = inp.symbols(v)
+    x, P = a["X"], ca.reshape(a["P"], m, m)
+    act = a["G"] * a["omega"] + a["O"]
+    qn, Jq, Ja, C = kin(x[0:3], act, x[3 : 3 + n], x[3 + n], a["dt"])
+    xn = ca.vertcat(qn, x[3:])
+    F = ca.vertcat(ca.horzcat(Jq, C), ca.horzcat(ca.DM.zeros(n + 1, 3), ca.DM.eye(n + 1)))
+    Q = ca.diagcat(
+        ca.mtimes([Ja, ca.diag(a["qw"]), Ja.T]) + ca.diag(a["qfloor"]), ca.diag(a["qcal"])
+    )
+    Pn = _sym(ca.mtimes([F, P, F.T]) + Q)
+    e = a["z"] - xn[0:3]
+    e = ca.vertcat(e[0], e[1], ca.atan2(ca.sin(e[2]), ca.cos(e[2])))
+    R = ca.diag(a["r2"])
+    S = _sym(Pn[0:3, 0:3] + R)
+    Sinv, logdet = chol3_inv(S)
+    K = ca.mtimes(ca.diag(ca.vertcat(ca.DM.ones(3), a["learn"])), ca.mtimes(Pn[:, 0:3], Sinv))
+    Hm = ca.horzcat(ca.DM.eye(3), ca.DM.zeros(3, n + 1))
+    IKH = ca.DM.eye(m) - ca.mtimes(K, Hm)
+    Pu = _sym(ca.mtimes([IKH, Pn, IKH.T]) + ca.mtimes([K, R, K.T]))
+    xu = xn + ca.mtimes(K, e)
+    nis = ca.mtimes([e.T, Sinv, e])
+    ll = -0.5 * (nis + logdet + 3 * LOG_2PI)
+    out = Layout.of([("Xp", m, 1), ("Pp", m * m, 1), ("Xu", m, 1), ("Pu", m * m, 1),
+                     ("NIS", 1, 1), ("LL", 1, 1)])
+    vals = [xn, ca.vec(Pn), xu, ca.vec(Pu), nis, ll]
+    fun = ca.Function("calibration_step", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
+    return Compiled(fun, inp, out)

@@ -1,7 +1,8 @@
 """The bank of EKFs on the buffers of one compiled step, and the changes of its filters' models.
 
 Slots ``0..H-1`` of the bank are the hypotheses (``healthy``, then ``wheel j failed``); when the
-free-spinning test is on, slot ``H`` is one more filter for it (:mod:`.free_wheel`). One call of
+free-spinning test is on, slot ``H`` is one more filter for it (:mod:`.free_wheel`), and when
+recovery is allowed the last slot is the latched filter (:mod:`.recovery`). One call of
 :func:`omnifault.estimation._functions.bank_function` predicts and updates every filter and
 computes the separations; :class:`FilterBank` owns its buffers and every write to them.
 
@@ -60,14 +61,14 @@ FloatArray = NDArray[np.float64]
 class BankStep(NamedTuple):
     """Per-filter results of one bank step: views of one fresh copy of the output buffer.
 
-    ``ll`` and ``sep`` cover every filter of the bank (the hypotheses and the free-spinning
-    filter), the others the ``H`` hypotheses only.
+    ``ll``, ``sep`` and ``nis`` cover every filter of the bank (the hypotheses and the
+    free-spinning filter), the others the ``H`` hypotheses only.
     """
 
     ll: FloatArray  #: (B,) innovation log-likelihoods
     sep: FloatArray  #: (B,) separation from the decided filter [nats]
     lsep: FloatArray  #: (H,) its mean part [nats]
-    nis: FloatArray  #: (H,) normalised innovations squared
+    nis: FloatArray  #: (B,) normalised innovations squared
     E: FloatArray  #: (H, 3) innovations
     S: FloatArray  #: (H, 3, 3) innovation covariances
 
@@ -96,6 +97,9 @@ class FilterBank:
         Their covariances (column-major storage: each is the transpose, and symmetric).
     free_slot : int or None
         Slot of the free-spinning filter (None: not watched).
+    latched_slot : int or None
+        Slot of the latched filter: the decided fault with fixed vectors, against which the
+        healthy model's recovery is tested (None: recovery off).
     """
 
     def __init__(
@@ -111,7 +115,11 @@ class FilterBank:
         H = n + 1
         self.n, self.H = n, H
         self.free_slot: int | None = H if (s.watch_free_wheel and s.estimate_offset) else None
-        B = self.B = H + 1 if self.free_slot is not None else H
+        B = H + 1 if self.free_slot is not None else H
+        # the filters that follow the first decided wheel's estimate (all but the latched one)
+        self._followers = slice(1, B)
+        self.latched_slot: int | None = B if s.allow_recovery else None
+        B = self.B = B + 1 if self.latched_slot is not None else B
         self._theta_var = np.array(
             [s.gamma_prior_std**2 if s.estimate_gamma else 0.0,
              s.offset_prior_std**2 if s.estimate_offset else 0.0]
@@ -144,6 +152,9 @@ class FilterBank:
         inp["dt"][0] = dt
         inp["r2"][0] = np.asarray(pose_std) ** 2
         inp["thvar"][0] = self._theta_var
+        self._qw = inp["qw"][0]
+        self._kcal, self._bcal, self._Pcal = inp["kcal"][0], inp["bcal"][0], inp["Pcal"][0]
+        self.set_calibration(np.ones(n), 1.0, np.zeros((n + 1, n + 1)))
         # X and P lead the input; (Xp, Pp) and (Xu, Pu) are consecutive in the output
         ilay, olay = compiled.inp_layout, compiled.out_layout
         self._state = b.ibuf[ilay.span("X", "P")]
@@ -156,7 +167,7 @@ class FilterBank:
             slice(at["LL"], at["LL"] + B),
             slice(at["SEP"], at["SEP"] + B),
             slice(at["LSEP"], at["LSEP"] + H),
-            slice(at["NIS"], at["NIS"] + H),
+            slice(at["NIS"], at["NIS"] + B),
             slice(at["E"], at["E"] + 3 * H),
             slice(at["S"], at["S"] + 9 * H),
         )
@@ -164,6 +175,26 @@ class FilterBank:
     def reset(self, q: FloatArray, Pq: FloatArray) -> None:
         """Every filter at pose ``q`` (3,) with pose covariance ``Pq`` (3, 3), parameters at
         their prior, every hypothesis' own model; the healthy filter decided."""
+        H = self.H
+        self._initial_models()
+        X, P = self.X, self.P
+        X[:, :3] = q
+        X[:, 3:] = 0.0
+        P[:] = 0.0
+        P[:, :3, :3] = Pq
+        P[1:H, 3:, 3:] = np.diag(self._theta_var)
+
+    def restore(self) -> None:
+        """Back to every hypothesis' own model with the healthy filter decided (a withdrawn
+        decision); the healthy filter keeps its state, the others restart from it."""
+        self._initial_models()
+        X, P, H = self.X, self.P, self.H
+        X[1:, :3] = X[0, :3]
+        X[1:, 3:] = 0.0
+        P[1:H] = self._P_restart[1:H]
+        P[1:, :3, :3] = P[0, :3, :3]
+
+    def _initial_models(self) -> None:
         H = self.H
         self._G[:] = 1.0
         self._O[:] = 0.0
@@ -176,12 +207,30 @@ class FilterBank:
         self._qth[:] = 0.0
         self._qth[1:H] = self._theta_q
         self.decide(0)
+
+    def set_calibration(self, scale: FloatArray, yaw_scale: float, cov: FloatArray) -> None:
+        """The calibration every filter takes as known: wheel scales (n,), yaw scale, and
+        their covariance (n+1, n+1) as process noise (:mod:`.calibration`)."""
+        self._kcal[:] = scale
+        self._bcal[0] = yaw_scale
+        self._Pcal[:] = cov.ravel()
+
+    def set_wheel_variance(self, var: FloatArray) -> None:
+        """Wheel-speed noise variances [rad^2/s^2] (n,) of this step (before the relative
+        model error)."""
+        self._qw[:] = var
+
+    def reject(self) -> None:
+        """Undo the update of the last :meth:`step`: every filter keeps its prediction."""
+        self._state[:] = self._predicted
+
+    def relocalise(self, z: FloatArray, Pq: FloatArray) -> None:
+        """Every filter's pose at ``z`` with covariance ``Pq``; fault parameters kept."""
         X, P = self.X, self.P
-        X[:, :3] = q
-        X[:, 3:] = 0.0
-        P[:] = 0.0
+        X[:, :3] = z
+        P[:, :3, :] = 0.0
+        P[:, :, :3] = 0.0
         P[:, :3, :3] = Pq
-        P[1:H, 3:, 3:] = np.diag(self._theta_var)
 
     def restart(self, slots: list[int], ref: int) -> None:
         """Restart the hypotheses ``slots`` (ascending) from filter ``ref``'s pose and pose
@@ -214,10 +263,25 @@ class FilterBank:
         ``slot``'s current estimate."""
         j = slot - 1
         g, o = self.X[slot, 3], self.X[slot, 4]
-        self._G[1:, j] = g
-        self._O[1:, j] = o
-        self._Gnom[1:, j] = g
-        self._Onom[1:, j] = o
+        f = self._followers
+        self._G[f, j] = g
+        self._O[f, j] = o
+        self._Gnom[f, j] = g
+        self._Onom[f, j] = o
+
+    def restart_latched(self, ref: int, gamma: FloatArray, offset: FloatArray) -> None:
+        """Restart the latched filter at filter ``ref``'s pose with the fixed fault vectors
+        ``gamma, offset`` (n,): the decided fault as it is classified now (:mod:`.recovery`)."""
+        L = self.latched_slot
+        X, P = self.X, self.P
+        self._G[L] = gamma
+        self._O[L] = offset
+        self._Gnom[L] = gamma
+        self._Onom[L] = offset
+        X[L, :3] = X[ref, :3]
+        X[L, 3:] = 0.0
+        P[L] = 0.0
+        P[L, :3, :3] = P[ref, :3, :3]
 
     def step(self, omega: FloatArray, z: FloatArray | None, ref: int) -> BankStep:
         """Predict every filter with the command ``omega`` (n,) [rad/s] and update it with the pose
@@ -248,8 +312,9 @@ class FilterBank:
         for h in range(1, self.H):
             if h != slot:
                 Gnom[h, h - 1] = 0.0
-        Gnom[1:, j] = self.X[slot, 3]
-        Onom[1:, j] = self.X[slot, 4]
+        f = self._followers
+        Gnom[f, j] = self.X[slot, 3]
+        Onom[f, j] = self.X[slot, 4]
 
     def start_free_filter(self, wheel_index: int) -> None:
         """The free-spinning filter models the wheel (0-based): ``g`` pinned at 0, fast offset."""

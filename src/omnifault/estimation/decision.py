@@ -71,6 +71,40 @@ class FaultDecision:
         }
 
 
+#: Events of the decision history.
+EVENTS = ("decided", "second fault", "kind", "recovered")
+
+
+@dataclass(frozen=True)
+class DecisionEvent:
+    """One entry of the decision history.
+
+    Attributes
+    ----------
+    time_s : float
+        When [s since reset].
+    wheel : int
+        The wheel it is about (1-based).
+    kind : str
+        The fault kind held after the event (for ``recovered``: the kind that was withdrawn).
+    event : str
+        ``decided`` (first fault), ``second fault``, ``kind`` (the decided fault's kind changed)
+        or ``recovered`` (the decision was withdrawn: the healthy model is back).
+    confidence : float or None
+        Posterior probability of that kind, when known.
+    """
+
+    time_s: float
+    wheel: int
+    kind: str
+    event: str
+    confidence: float | None = None
+
+    def to_dict(self) -> dict[str, object]:
+        return {"time_s": self.time_s, "wheel": self.wheel, "kind": self.kind,
+                "event": self.event}  # fmt: skip
+
+
 @dataclass
 class ConfirmCounter:
     """The ``m`` of the decision rule: consecutive samples one hypothesis was above threshold.

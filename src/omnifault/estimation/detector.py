@@ -43,8 +43,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from omnifault.estimation.bank import BankStep, FilterBank
 from omnifault.estimation.bound import information_bound
+from omnifault.estimation.calibration import Calibration
 from omnifault.estimation.decision import (
     ConfirmCounter,
+    DecisionEvent,
     FaultDecision,
     classify,
     decision_log_odds,
@@ -53,8 +55,11 @@ from omnifault.estimation.decision import (
 )
 from omnifault.estimation.free_wheel import FreeWheelTest
 from omnifault.estimation.history import BoundHistory
+from omnifault.estimation.kind import KindTracker, kind_posterior
 from omnifault.estimation.output import STATUSES, DetectorOutput, DetectorStatus
 from omnifault.estimation.probabilities import ModeProbabilities, apply_floor, freeze
+from omnifault.estimation.recovery import RecoveryWatch
+from omnifault.estimation.robust import CommandChangeNoise, RobustEvidence
 from omnifault.estimation.settings import DetectorSettings
 from omnifault.model import RobotParams
 from omnifault.model.validation import (
@@ -171,6 +176,14 @@ class FaultDetector:
         self._probs = ModeProbabilities(settings, self.H)
         self._h = decision_log_odds(settings.threshold, self._probs.rest_level, self.H)
         self._h_iso = isolation_log_odds(settings.threshold)
+        self._log_rest = math.log(self._probs.rest_level)
+        self._cal = Calibration(params, self.dt, settings, self.pose_std)
+        self._robust = RobustEvidence(settings, settings.max_sample_evidence * self._h)
+        self._qnoise = CommandChangeNoise(self.n, self.dt, self.wheel_std, settings)
+        self._kinds = KindTracker(settings.kind_switch_probability)
+        self._watch = RecoveryWatch(settings, self.n, params.max_wheel_accel)
+        self._prior_var = (settings.gamma_prior_std**2, settings.offset_prior_std**2)
+        self._mask_all = np.ones(self.n + 1)
         self._word = "failed" if settings.estimate_gamma or settings.estimate_offset else "locked"
         self._ones, self._zeros = np.ones(self.n), np.zeros(self.n)
         self._healthy = FaultEstimate(self._ones, self._zeros, None)
@@ -186,6 +199,21 @@ class FaultDetector:
     def decisions(self) -> list[FaultDecision]:
         """Decisions so far: the latched first fault, then possibly a second one."""
         return list(self._decisions)
+
+    @property
+    def events(self) -> list[DecisionEvent]:
+        """The decision history: decided, second fault, kind changes, recovered."""
+        return list(self._events)
+
+    @property
+    def rejected_samples(self) -> int:
+        """Samples rejected by the outlier gate (explained by no hypothesis)."""
+        return self._robust.rejected
+
+    @property
+    def calibration(self) -> Calibration:
+        """The online calibration (wheel and body radius scales)."""
+        return self._cal
 
     @property
     def skipped_updates(self) -> int:
@@ -242,15 +270,16 @@ class FaultDetector:
         self._skipped = 0
         self._frozen_steps = 0
         self._decisions: list[FaultDecision] = []
-        self._ref = 0
-        self._phase = Phase.WATCHING
-        self._first: FirstFault | None = None
-        self._confirm = ConfirmCounter()
-        self._free = FreeWheelTest()
+        self._events: list[DecisionEvent] = []
+        self._recovered = False
+        self._hold_until = 0.0
+        self._rejected_now = False
+        self._w = np.zeros(self.n)
         self._bank.reset(q, Pq)
-        self._probs.reset(0)
-        self._labels = ("healthy",) + tuple(f"wheel {j} {self._word}" for j in range(1, H))
-        self._estimate = self._healthy
+        self._cal.reset(q, Pq)
+        self._robust.reset()
+        self._qnoise.reset()
+        self._watch_healthy()
         self._status = DetectorStatus.HEALTHY
         self._last = self._make_output(
             False, False, np.zeros(H), np.zeros(H), np.zeros(H), np.zeros(H), np.zeros((H, 3)),
@@ -258,6 +287,20 @@ class FaultDetector:
         )
         if self._history is not None:
             self._history.clear(Pq)
+
+    def _watch_healthy(self) -> None:
+        """No decision in force: healthy decided, one failed wheel watched for."""
+        self._ref = 0
+        self._phase = Phase.WATCHING
+        self._first: FirstFault | None = None
+        self._confirm = ConfirmCounter()
+        self._free = FreeWheelTest()
+        self._probs.reset(0)
+        self._kinds.clear()
+        self._watch.stop()
+        self._labels = ("healthy",) + tuple(f"wheel {j} {self._word}" for j in range(1, self.H))
+        self._estimate = self._healthy
+        self._probe = np.zeros(self.n)
 
     def output(self) -> DetectorOutput:
         """The output of the last step (or of the reset)."""
@@ -276,26 +319,35 @@ class FaultDetector:
         """
         w = check_vector("omega_cmd", omega_cmd, self.n)
         zv = measurement_or_none(z)
-        used = zv is not None
         bank, ref = self._bank, self._ref
         self._prepare_filters(w)
         self._k += 1
         self._t = self._k * self.dt
         if self._history is not None:
-            self._history.append(self._t, w, bank.pose(ref), used)
+            self._history.append(self._t, w, bank.pose(ref), zv is not None)
+        self._w = w
+        var = self._qnoise.step(w)
+        bank.set_wheel_variance(var)
+        cal = self._cal
+        bank.set_calibration(cal.scale, cal.yaw_scale, cal.cov)
         r = bank.step(w, zv, ref)
+        used = zv is not None and not self._reject(r, zv)
         H = self.H
         blind, frozen = freeze(r.sep[:H].tolist(), r.lsep.tolist(), ref, self.settings.freeze_kl)
+        est = self._estimate
+        cal.step(w, zv if used else None, est.gamma, est.offset, var,
+                 self._calibration_mask(used, blind))  # fmt: skip
         if used:
             new = self._learn(r, blind, frozen)
         else:
-            self._skipped += 1
+            self._skipped += zv is None
             new = False
         self._estimate = self._refresh_estimate()
+        self._probe = self._watch.probe(self._t, self._estimate.gamma)
         self._status = self._status_now(True in blind)
         if used:
             self._last = self._make_output(
-                True, new, r.ll[:H], r.nis, r.sep[:H], r.lsep, r.E, r.S, np.array(frozen)
+                True, new, r.ll[:H], r.nis[:H], r.sep[:H], r.lsep, r.E, r.S, np.array(frozen)
             )
         else:
             self._last = self._make_output(
@@ -303,6 +355,38 @@ class FaultDetector:
                 np.zeros(H, dtype=bool),
             )
         return self._last
+
+    def _reject(self, r: BankStep, z: FloatArray) -> bool:
+        """The outlier gate (:mod:`.robust`): True when no filter explains ``z``; the filters
+        then keep their predictions, and a run of rejections re-localises them at ``z``."""
+        rob = self._robust
+        self._rejected_now = rob.gate(r.nis.tolist())
+        if not self._rejected_now:
+            return False
+        self._bank.reject()
+        if rob.relocalise_now():
+            self._bank.relocalise(z, self._R)
+            self._cal.relocalise(z, self._R)
+        return True
+
+    def _calibration_mask(self, used: bool, blind: list[bool]) -> FloatArray | None:
+        """Which calibration parameters learn from this sample (None: none): only while the
+        bank is confident in its decided model (:mod:`.calibration`)."""
+        if not used or self._t < self._hold_until or blind.count(True) == self.H - 1:
+            return None
+        lp, ref = self._probs.log_p, self._ref
+        top = self._log_rest + self.settings.calibration_quiet_log_odds
+        for h, x in enumerate(lp):
+            if h != ref and x > top:
+                return None
+        first = self._first
+        if first is None:
+            return self._mask_all
+        mask = self._mask_all.copy()
+        mask[first.slot - 1] = 0.0
+        if self._phase is Phase.UNCONTROLLABLE:
+            mask[self._ref - 1] = 0.0
+        return mask
 
     def _prepare_filters(self, w: FloatArray) -> None:
         """Before a step: restart the dormant filters; second-fault filters follow the first."""
@@ -315,18 +399,24 @@ class FaultDetector:
             bank.restart_free(ref, first.slot - 1, w[first.slot - 1])
         if self._phase is Phase.ONE_FAULT and first is not None:
             bank.follow_first(first.slot)
+            if self._watch.dormant and bank.latched_slot is not None:
+                est = self._estimate
+                bank.restart_latched(ref, est.gamma, est.offset)
 
     def _learn(self, r: BankStep, blind: list[bool], frozen: list[bool]) -> bool:
         """Use a measurement: Bayes' rule, the free-spinning CUSUM, the decision and the
         free-spinning test. Returns True when a decision was taken."""
         H, ref, F = self.H, self._ref, self._bank.free_slot
-        ll = r.ll.tolist()
+        ll = self._robust.log_likelihoods(r.ll.tolist(), r.nis.tolist(), ref)
         if not self._probs.update(ll[:H], frozen, ref):
             self._frozen_steps += 1
         at_rest = blind.count(True) == H - 1
         kl_min = self.settings.freeze_kl
         if F is not None and self._free.active and not at_rest and r.sep[F] >= kl_min:
             self._free.accumulate(ll[F], ll[ref])
+        L = self._bank.latched_slot
+        if L is not None and self._watch.active and not at_rest:
+            self._watch.accumulate(ll[0], ll[L], self._robust.cap)
         new = self._decide()
         if self._free.active:
             # after the decision: a second fault ends the test
@@ -334,28 +424,57 @@ class FaultDetector:
         return new
 
     def _decide(self) -> bool:
-        """Count the most probable fault against the threshold; latch it once confirmed."""
+        """Count the most probable fault against the threshold; latch it once confirmed (a
+        second fault for longer); withdraw the decision when the healthy model is back."""
         s = self.settings
         phase = self._phase
+        lp = self._probs.log_p
+        if phase is Phase.ONE_FAULT and self._watch.observe(
+            math.exp(lp[0]), s.threshold, self._h,
+            all([lp[0] >= x for h, x in enumerate(lp) if h not in (0, self._ref)]),
+        ):
+            self._recover()
+            return False
         if phase is Phase.UNCONTROLLABLE or (phase is Phase.ONE_FAULT and not s.watch_second_fault):
             return False
         skip = self._first.slot if self._first is not None else 0
+        need = s.confirm_samples if skip == 0 else s.second_fault_confirm_samples
         best, pbest = most_probable_fault(self._probs.log_p, skip)
-        if self._confirm.observe(best, pbest >= s.threshold) < s.confirm_samples:
+        if self._confirm.observe(best, pbest >= s.threshold) < need:
+            return False
+        if skip and self._within_calibration(best):
             return False
         self._latch(best, pbest)
         return True
 
+    def _within_calibration(self, slot: int) -> bool:
+        """Hypothesis ``slot``'s wheel cannot be told from a calibration error now: the speed
+        it gives the wheel, ``g omega + o`` at the current command, is within ``snap_sigmas``
+        of the command give or take ``calibration_range`` (and ``offset_snap``). The remaining
+        wheels then explain the evidence: a second fault is not declared."""
+        s = self.settings
+        x, P = self._bank.X[slot], self._bank.P[slot]
+        w = float(self._w[slot - 1])
+        deficit = abs((float(x[3]) - 1.0) * w + float(x[4]))
+        var = w * w * float(P[3, 3]) + 2.0 * w * float(P[3, 4]) + float(P[4, 4])
+        sd = math.sqrt(max(var, 0.0))
+        return deficit - s.snap_sigmas * sd <= s.calibration_range * abs(w) + s.offset_snap
+
     def _latch(self, slot: int, prob: float) -> None:
         """Latch the decision of hypothesis ``slot`` (probability ``prob``)."""
-        g, o, kind = self._classify(slot)
+        first = self._first is None
+        if first:
+            self._kinds.clear()
+        g, o, kind = self._classify(slot, first)
         gamma = self._estimate.gamma.copy()
         offset = self._estimate.offset.copy()
         gamma[slot - 1], offset[slot - 1] = g, o
         self._decisions.append(FaultDecision(self._t, slot, kind, gamma, offset, prob))
+        self._event(slot, kind, "decided" if first else "second fault")
         self._confirm.clear()
         self._ref = slot
         self._bank.decide(slot)
+        self._hold_until = self._t + self.settings.calibration_hold_s
         if self._first is None:
             self._latch_first(slot)
         else:
@@ -364,11 +483,27 @@ class FaultDetector:
             j0 = self._first.slot - 1
             self._first.frozen_hat = (float(gamma[j0]), float(offset[j0]))
             self._free.stop()
+            self._watch.stop()
+
+    def _event(self, wheel: int, kind: str, event: str) -> None:
+        conf = self._kinds.confidence if event != "second fault" else None
+        self._events.append(DecisionEvent(self._t, wheel, kind, event, conf))
+
+    def _recover(self) -> None:
+        """Withdraw the decision in force: the healthy model is back (:mod:`.recovery`)."""
+        first = self._first
+        assert first is not None
+        self._event(first.slot, self._kinds.kind or "locked", "recovered")
+        self._bank.restore()
+        self._watch_healthy()
+        self._recovered = True
+        self._hold_until = self._t + self.settings.calibration_hold_s
 
     def _latch_first(self, slot: int) -> None:
         """Re-base the bank on the first decided wheel and watch every other one."""
         self._phase = Phase.ONE_FAULT
         self._first = FirstFault(slot)
+        self._watch.start(self._t, slot - 1)
         self._labels = tuple(
             lab if h in (0, slot) else f"wheels {min(slot, h)}, {max(slot, h)} failed"
             for h, lab in enumerate(self._labels)
@@ -388,13 +523,25 @@ class FaultDetector:
         labels = list(self._labels)
         labels[ref] = f"wheel {ref} free-spinning"
         self._labels = tuple(labels)
+        self._kinds.set_free(self._free.cusum)
+        self._event(ref, "free", "kind")
 
-    def _classify(self, slot: int) -> tuple[float, float, str]:
-        """:func:`.classify` of hypothesis ``slot``'s filter."""
-        bank, first = self._bank, self._first
+    def _classify(self, slot: int, tracked: bool = False) -> tuple[float, float, str]:
+        """Fault vectors ``(gamma, offset)`` and kind of hypothesis ``slot``'s wheel. The
+        tracked (first decided) wheel's kind is the model comparison of :mod:`.kind`, and its
+        vectors follow that kind; any other wheel (a second fault) is :func:`.classify`'s."""
+        bank, first, s = self._bank, self._first, self.settings
+        x, P = bank.X[slot], bank.P[slot]
         free = self._free.found and first is not None and slot == first.slot
-        return classify(bank.X[slot], bank.P[slot], self.settings,
-                        self.params.max_wheel_speed, free)
+        if free or not tracked or not (s.estimate_gamma and s.estimate_offset):
+            g, o, kind = classify(x, P, s, self.params.max_wheel_speed, free)
+            if free and tracked:
+                kind = "free"
+            return g, o, kind
+        probs = kind_posterior(x, P, *self._prior_var, s.kind_simplicity_log_odds)
+        if self._kinds.observe(probs) and self._decisions:
+            self._event(slot, str(self._kinds.kind), "kind")
+        return _kind_vectors(x, P, str(self._kinds.kind), self.params.max_wheel_speed)
 
     def _refresh_estimate(self) -> FaultEstimate:
         """The fault vectors and kind of the decided fault(s) now."""
@@ -406,8 +553,10 @@ class FaultDetector:
         j = first.slot
         if first.frozen_hat is not None:
             gamma[j - 1], offset[j - 1] = first.frozen_hat
-            j = self._ref
-        g, o, kind = self._classify(j)
+            g, o, kind = self._classify(self._ref)
+            gamma[self._ref - 1], offset[self._ref - 1] = g, o
+            return FaultEstimate(gamma, offset, kind)
+        g, o, kind = self._classify(j, tracked=True)
         gamma[j - 1], offset[j - 1] = g, o
         return FaultEstimate(gamma, offset, kind)
 
@@ -418,7 +567,7 @@ class FaultDetector:
             return DetectorStatus.FAULT
         if blind_any or self._probs.log_p[0] < _LOG_HALF:
             return DetectorStatus.UNDETERMINED
-        return DetectorStatus.HEALTHY
+        return DetectorStatus.RECOVERED if self._recovered else DetectorStatus.HEALTHY
 
     def _make_output(
         self,
@@ -433,12 +582,15 @@ class FaultDetector:
         frozen: NDArray[np.bool_],
     ) -> DetectorOutput:
         """The output of this step (positional: the cheapest way to build a frozen dataclass)."""
-        est = self._estimate
+        est, cal = self._estimate, self._cal
+        in_force = self._decisions[-1] if self._decisions and self._first is not None else None
         return DetectorOutput(
             self._t, self._bank.X[self._ref, :3].copy(), self._probs.probabilities(),
-            self._labels, self._status, self._decisions[-1] if self._decisions else None,
-            est.gamma.copy(), est.offset.copy(), self._ref, new, updated, ll, nis, sep, lsep, E,
-            S, frozen, est.kind,
+            self._labels, self._status, in_force, est.gamma.copy(), est.offset.copy(),
+            self._ref, new, updated, ll, nis, sep, lsep, E, S, frozen, est.kind,
+            self._kinds.confidence if est.kind is not None else None, self._rejected_now,
+            self._robust.rejected, self._robust.relocalisations, cal.scale, cal.body_scale,
+            cal.std, tuple(self._events), self._probe.copy(),
         )
 
     def filter_state(self, slot: int) -> tuple[FloatArray, FloatArray]:
@@ -480,3 +632,17 @@ class FaultDetector:
             float(onset_time_s), self._h, self._h_iso, gamma=gamma, offset=offset,
             wheel_std=self.wheel_std, process_noise_floor=self.settings.process_noise_floor,
         )
+
+
+def _kind_vectors(x: FloatArray, P: FloatArray, kind: str, vmax: float) -> tuple[float, float, str]:
+    """``(gamma, offset, kind)`` of a wheel of that kind from its filter's ``(g, o)`` estimate:
+    the estimate conditioned on the kind's constraint (:mod:`.kind`)."""
+    g, o = float(x[3]), float(x[4])
+    pgg, pgo, poo = float(P[3, 3]), float(P[3, 4]), float(P[4, 4])
+    if kind == "stuck":
+        oc = o - pgo / pgg * g if pgg > 0 else o
+        return 0.0, min(max(oc, -vmax), vmax), kind
+    if kind == "partial":
+        gc = g - pgo / poo * o if poo > 0 else g
+        return min(max(gc, 0.0), 1.0), 0.0, kind
+    return 0.0, 0.0, kind

@@ -8,7 +8,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import NDArray
 
-from omnifault.estimation.decision import FaultDecision
+from omnifault.estimation.decision import DecisionEvent, FaultDecision
 
 FloatArray = NDArray[np.float64]
 
@@ -19,13 +19,16 @@ class DetectorStatus(StrEnum):
     ``HEALTHY``: no decision, the healthy mode probable, every wheel observable now.
     ``UNDETERMINED``: no decision, and the robot is at rest, or some wheel would not show a lock
     now, or the healthy mode is no longer probable. ``FAULT``: one wheel decided failed.
-    ``UNCONTROLLABLE``: a second wheel decided failed: stop the robot.
+    ``UNCONTROLLABLE``: a second wheel decided failed: stop the robot. ``RECOVERED``: a decision
+    was withdrawn (the wheel turns again: a transient jam), the healthy model is back and no
+    decision is in force.
     """
 
     HEALTHY = "healthy"
     FAULT = "fault"
     UNDETERMINED = "undetermined"
     UNCONTROLLABLE = "uncontrollable"
+    RECOVERED = "recovered"
 
 
 #: The status values, as plain strings.
@@ -76,6 +79,24 @@ class DetectorOutput:
     kind : str or None
         Current classification of the decided fault: ``locked``, ``stuck``, ``partial``, or
         ``free`` once the wheel was found free-spinning (None while healthy).
+    kind_confidence : float or None
+        Posterior probability of ``kind`` (:mod:`.kind`).
+    rejected : bool
+        This sample was rejected by the outlier gate (:mod:`.robust`).
+    rejected_samples, relocalisations : int
+        Samples rejected and re-localisations since reset.
+    calibration_scale : (n,)
+        Estimated true over nominal radius of each wheel (:mod:`.calibration`).
+    calibration_body_scale : float
+        Estimated true over nominal body radius.
+    calibration_std : (n+1,)
+        Standard deviations of the wheel scales and of the yaw scale (nominal over true body
+        radius).
+    events : tuple of DecisionEvent
+        The decision history: decided, second fault, kind changes, recovered.
+    probe : (n,)
+        Command [rad/s] to add on wheels the model says do not drive, so that a wheel that
+        turns again shows (zeros when there is none).
     """
 
     t: float
@@ -97,3 +118,12 @@ class DetectorOutput:
     innovation_cov: FloatArray = field(default_factory=lambda: np.zeros((0, 3, 3)))
     frozen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     kind: str | None = None
+    kind_confidence: float | None = None
+    rejected: bool = False
+    rejected_samples: int = 0
+    relocalisations: int = 0
+    calibration_scale: FloatArray = field(default_factory=lambda: np.ones(0))
+    calibration_body_scale: float = 1.0
+    calibration_std: FloatArray = field(default_factory=lambda: np.zeros(0))
+    events: tuple[DecisionEvent, ...] = ()
+    probe: FloatArray = field(default_factory=lambda: np.zeros(0))

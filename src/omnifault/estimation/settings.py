@@ -92,17 +92,90 @@ class DetectorSettings(BaseModel):
         along when the driven wheels accelerate, several rad/s within a second on the MuJoCo
         plant).
 
+    Calibration (:mod:`.calibration`)
+    ---------------------------------
+    calibrate : bool
+        Estimate each wheel's effective radius and the body radius online (one filter shared by
+        the bank); off: the nominal geometry is taken as exact.
+    calibration_range : float
+        Largest calibration error [-] the estimate may take: ``k_i`` and the body scale stay in
+        ``1 +- calibration_range``, in (0, 0.3]. A fault is never "a smaller radius" beyond it.
+    calibration_prior_std : float
+        Prior standard deviation [-] of each scale, in (0, 0.2].
+    calibration_walk_std : float
+        Random walk of the scales [1/sqrt(s)] (slow drift), in [0, 0.05].
+    calibration_quiet_log_odds : float
+        The calibration learns only while no other hypothesis is more than this many nats above
+        its rest level [nats], in (0, 50].
+    calibration_hold_s : float
+        Nor within this long after a decision or a recovery [s], in [0, 60].
+
+    Unmodelled actuator dynamics
+    ----------------------------
+    command_change_noise : float
+        Wheel-speed error [-] per rad/s of command change (motor lag, acceleration limit): the
+        process noise of wheel ``i`` gets ``(command_change_noise * d_i)^2`` where ``d_i`` is
+        the last command change, decaying with ``motor_lag_s``; in [0, 5].
+    motor_lag_s : float
+        Decay time [s] of that error (the slowest motor lag allowed for), in [0, 2].
+
+    Robust evidence (:mod:`.robust`)
+    --------------------------------
+    outlier_gate : float or None
+        A sample whose smallest NIS over all filters exceeds this is explained by no
+        hypothesis: it is rejected (no update, no evidence; counted). ``None``: no gate. > 3.
+    relocalise_after : int
+        After this many consecutive rejected samples the pose really moved (a skid, a kick, a
+        re-localisation of the sensor): every filter restarts at the measured pose, in 1..100.
+    huber_nis : float or None
+        Beyond this NIS a hypothesis' log-likelihood grows with ``sqrt(NIS)`` instead of
+        ``NIS`` (Huber), so a sample far from every prediction weighs little, > 0.
+        ``None``: Gaussian.
+    max_sample_evidence : float
+        Most evidence one sample may add to a hypothesis against the decided one, as a fraction
+        of the decision's log-odds ``h`` [-], in (0, 1): no single sample decides (nor
+        recovers).
+
+    Second fault, recovery, fault kind
+    ----------------------------------
+    second_fault_confirm_samples : int
+        Consecutive samples a second wheel must hold the threshold (longer than
+        ``confirm_samples``: its evidence is against an estimated first fault), in 1..200; nor
+        is it declared while its wheel's estimated speed ``g omega + o`` cannot be told from
+        the command within ``calibration_range`` (and ``offset_snap``, ``snap_sigmas``).
+    allow_recovery : bool
+        Withdraw a decision when the healthy model regains the threshold (a transient jam):
+        status ``recovered``, healthy model restored, the decision kept in the history.
+    recovery_confirm_samples : int
+        Consecutive samples the healthy hypothesis must hold the threshold, in 1..200.
+    recovery_probe : float
+        Amplitude [rad/s] of the probe command sent on a decided wheel that no longer drives
+        (``gamma = 0``), so that it shows when it turns again; a locked, stuck or free wheel
+        ignores it. In [0, 20]; 0: no probe.
+    recovery_probe_period_s : float
+        Period [s] of the probe (a clipped sine from the decision), in [0.2, 20].
+    recovery_window_s : float
+        How long after a decision the probe runs [s], in [0, 3600].
+    kind_simplicity_log_odds : float
+        Prior log-odds [nats] per fault parameter fewer: locked (no parameter) over stuck or
+        partial (one) in the model comparison of the fault kind, in [0, 20].
+    kind_switch_probability : float
+        A decided fault's kind changes when another kind reaches this posterior probability,
+        in [0.5, 1).
+
     Bookkeeping
     -----------
     keep_history : bool
         Record the commands, estimates and gains needed by ``information_bound_s``.
     """
 
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, validate_assignment=True, strict=True
+    )
 
     pose_std: list[float] | None = Field(default=None, description="pose noise [m, m, rad]")
     wheel_std: float | None = Field(default=None, ge=0, description="wheel-speed noise [rad/s]")
-    speed_error_rel: float = Field(default=0.05, ge=0, le=0.5)
+    speed_error_rel: float = Field(default=0.02, ge=0, le=0.5)
     process_noise_floor: float = Field(
         default=1e-4, ge=0, le=0.1, description="[m, rad per sample]"
     )
@@ -125,6 +198,26 @@ class DetectorSettings(BaseModel):
     snap_sigmas: float = Field(default=2.0, ge=0, le=10.0)
     watch_free_wheel: bool = True
     free_walk_std: float = Field(default=2.0, gt=0, le=50.0, description="[rad/s/sqrt(s)]")
+    calibrate: bool = True
+    calibration_range: float = Field(default=0.10, gt=0, le=0.3)
+    calibration_prior_std: float = Field(default=0.03, gt=0, le=0.2)
+    calibration_walk_std: float = Field(default=1e-3, ge=0, le=0.05, description="[1/sqrt(s)]")
+    calibration_quiet_log_odds: float = Field(default=5.0, gt=0, le=50.0, description="[nats]")
+    calibration_hold_s: float = Field(default=3.0, ge=0, le=60.0, description="[s]")
+    command_change_noise: float = Field(default=0.75, ge=0, le=5.0)
+    motor_lag_s: float = Field(default=0.15, ge=0, le=2.0, description="[s]")
+    outlier_gate: float | None = Field(default=25.0, gt=3.0, le=1e6, description="[NIS]")
+    relocalise_after: int = Field(default=3, ge=1, le=100, description="[samples]")
+    huber_nis: float | None = Field(default=9.0, gt=0, le=1e6, description="[NIS]")
+    max_sample_evidence: float = Field(default=0.75, gt=0, lt=1.0, description="[-] of h")
+    second_fault_confirm_samples: int = Field(default=10, ge=1, le=200)
+    allow_recovery: bool = True
+    recovery_confirm_samples: int = Field(default=2, ge=1, le=200)
+    recovery_probe: float = Field(default=4.0, ge=0, le=20.0, description="[rad/s]")
+    recovery_probe_period_s: float = Field(default=4.0, ge=0.2, le=20.0, description="[s]")
+    recovery_window_s: float = Field(default=10.0, ge=0, le=3600.0, description="[s]")
+    kind_simplicity_log_odds: float = Field(default=2.0, ge=0, le=20.0, description="[nats]")
+    kind_switch_probability: float = Field(default=0.9, ge=0.5, lt=1.0)
     keep_history: bool = True
 
     @field_validator("pose_std")

@@ -229,6 +229,20 @@ def body_twist(params: RobotParams, omega: Any, gamma: Any = None, offset: Any =
     return _matvec(params.wheel_radius * params.S_body_pinv, w)
 
 
+def calibrated_twist(
+    params: RobotParams, wheel_speeds: Any, wheel_scale: Any, yaw_scale: Any
+) -> Any:
+    """Body twist of a robot whose wheels and body are off from ``params``.
+
+    ``wheel_scale`` (N,) is each wheel's true over nominal radius and ``yaw_scale`` the nominal
+    over true body radius ``L / L_true``: the twist is
+    ``diag(1, 1, yaw_scale) r S_b^+ (wheel_scale * wheel_speeds)``, exact for any N because
+    ``S_b(lambda L)^+ = diag(1, 1, 1 / lambda) S_b(L)^+``.
+    """
+    xi = body_twist(params, wheel_speeds * wheel_scale)
+    return _vec([xi[0], xi[1], xi[2] * yaw_scale], _is_symbolic(xi, yaw_scale))
+
+
 def forward_kinematics(
     params: RobotParams, phi: Any, omega: Any, gamma: Any = None, offset: Any = None
 ) -> Any:
@@ -352,12 +366,17 @@ class CasadiKinematics:
         ``(q[3], omega[N], gamma[N], offset[N]) -> qdot[3]``.
     step_jacobians : casadi.Function
         ``(q, omega, gamma, offset, dt) -> (q_next, dq_next/dq [3x3], dq_next/domega [3xN])``.
+    calibrated_jacobians : casadi.Function
+        ``(q, a, wheel_scale[N], yaw_scale, dt) -> (q_next, dq_next/dq, dq_next/da,
+        dq_next/d[wheel_scale, yaw_scale] [3x(N+1)])`` for actual wheel speeds ``a`` of a robot
+        off from its model (:func:`calibrated_twist`).
     """
 
     params: RobotParams
     step: ca.Function
     qdot: ca.Function
     step_jacobians: ca.Function
+    calibrated_jacobians: ca.Function
 
 
 def casadi_kinematics(params: RobotParams) -> CasadiKinematics:
@@ -380,4 +399,16 @@ def casadi_kinematics(params: RobotParams) -> CasadiKinematics:
         names,
         ["q_next", "F", "G"],
     )
-    return CasadiKinematics(params=params, step=step, qdot=qdot, step_jacobians=jac)
+    k = ca.SX.sym("wheel_scale", n)
+    b = ca.SX.sym("yaw_scale")
+    qc = se2_exp(q, calibrated_twist(params, w, k, b), dt)
+    cal = ca.Function(
+        "omni_step_calibrated_jac",
+        [q, w, k, b, dt],
+        [qc, ca.jacobian(qc, q), ca.jacobian(qc, w), ca.jacobian(qc, ca.vertcat(k, b))],
+        ["q", "a", "wheel_scale", "yaw_scale", "dt"],
+        ["q_next", "F", "G", "C"],
+    )
+    return CasadiKinematics(
+        params=params, step=step, qdot=qdot, step_jacobians=jac, calibrated_jacobians=cal
+    )

@@ -313,6 +313,10 @@ class NMPCController:
         u, info = self.planner.make_step(x_hat, r, gamma, offset)
         solve_ms = (perf_counter() - t0) * 1e3
         u = np.asarray(u, dtype=float)
+        if out is not None and self.fault_model == "estimated" and out.probe.size:
+            # the detector's probe on a wheel the model says does not drive: shows if it turns
+            # again (a locked, stuck or free wheel ignores it)
+            u = u + out.probe
         self._sent.append(u)
         ref_next = info.reference[1] if info.reference.shape[0] > 1 else None
         return ControlStep(u=u, status=info.status, solve_ms=solve_ms, predicted=info.predicted,

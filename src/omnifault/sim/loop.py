@@ -263,9 +263,21 @@ def _detection(mission: Mission, ctrl: Controller, bound: bool) -> DetectionMetr
         late = mission.latency_steps * mission.dt
         b = det.information_bound_s(f0.wheel, f0.time + late, gamma=g0, offset=o0)
         bound_s = None if b is None or not math.isfinite(b) else float(b) + late
+    out = det.output()
+    cal = det.calibration
+    std = cal.std
+    calibration = {
+        "wheel_scale": [float(k) for k in cal.scale],
+        "body_scale": float(cal.body_scale),
+        "wheel_scale_std": [float(v) for v in std[:-1]],
+        # first order: std of 1 / b is std(b) / b^2
+        "body_scale_std": float(std[-1] / cal.yaw_scale**2),
+    }
     return detection_metrics(
-        det.decisions, faults, applicable=ctrl.scores_detection, kind=det.output().kind,
-        bound_s=bound_s,
+        det.decisions, faults, applicable=ctrl.scores_detection, kind=out.kind,
+        bound_s=bound_s, kind_confidence=out.kind_confidence,
+        events=[e.to_dict() for e in det.events], rejected_samples=det.rejected_samples,
+        calibration=calibration,
     )
 
 

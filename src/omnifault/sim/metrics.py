@@ -39,9 +39,15 @@ class FaultRecord:
 class DetectionMetrics:
     """How the detector did on the first fault.
 
-    ``detected`` is ``None`` (and so are the other fields but ``false_alarms``) when detection
-    does not apply to the controller (the oracle); ``bound_s`` is ``None`` unless the
-    information bound was asked for (and there is a fault with a kinematic model to bound).
+    ``detected`` is ``None`` (and so are the other fields but ``false_alarms`` and the
+    detector's own record) when detection does not apply to the controller (the oracle);
+    ``bound_s`` is ``None`` unless the information bound was asked for (and there is a fault
+    with a kinematic model to bound). ``kind`` is the detector's final answer and
+    ``kind_confidence`` its posterior probability. ``decisions`` is the decision history
+    (``{time_s, wheel, kind, event}``, event ``decided``, ``second fault``, ``kind`` or
+    ``recovered``), ``rejected_samples`` the pose samples the outlier gate rejected and
+    ``calibration`` the final estimate ``{wheel_scale: [...], body_scale, wheel_scale_std:
+    [...], body_scale_std}`` (true over nominal radii).
     """
 
     detected: bool | None = False
@@ -51,6 +57,10 @@ class DetectionMetrics:
     bound_s: float | None = None
     false_alarms: int = 0
     kind: str | None = None
+    kind_confidence: float | None = None
+    decisions: list[dict[str, Any]] = field(default_factory=list)
+    rejected_samples: int = 0
+    calibration: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -176,15 +186,24 @@ def detection_metrics(
     applicable: bool = True,
     kind: str | None = None,
     bound_s: float | None = None,
+    kind_confidence: float | None = None,
+    events: Sequence[dict[str, Any]] = (),
+    rejected_samples: int = 0,
+    calibration: dict[str, Any] | None = None,
 ) -> DetectionMetrics:
     """Score the detector's ``decisions`` against the true ``faults`` of the run.
 
     ``applicable=False`` (the oracle) reports detection as not applicable (``None``) but still
-    counts false alarms; ``kind`` is the fault model the detector ended with.
+    counts false alarms; ``kind`` is the fault model the detector ended with (and
+    ``kind_confidence`` its probability); ``events``, ``rejected_samples`` and ``calibration``
+    are the detector's record, reported as they are.
     """
     score = score_detection(decisions, faults)
+    record: dict[str, Any] = dict(
+        decisions=list(events), rejected_samples=rejected_samples, calibration=calibration
+    )
     if not applicable and faults:
-        return DetectionMetrics(detected=None, false_alarms=score.false_alarms)
+        return DetectionMetrics(detected=None, false_alarms=score.false_alarms, **record)
     return DetectionMetrics(
         detected=score.detected,
         wheel=score.wheel,
@@ -193,4 +212,6 @@ def detection_metrics(
         bound_s=bound_s,
         false_alarms=score.false_alarms,
         kind=kind if score.detected else None,
+        kind_confidence=kind_confidence if score.detected and kind is not None else None,
+        **record,
     )

@@ -22,6 +22,7 @@ from matplotlib.transforms import blended_transform_factory
 from omnifault.viz._common import (
     DETECT_COLOR,
     FAULT_COLOR,
+    HEALTHY_COLOR,
     OBSTACLE_EDGE,
     OBSTACLE_FACE,
     REFERENCE_COLOR,
@@ -319,7 +320,9 @@ def plot_mode_probabilities(result: SimResult, ax: Axes | None = None) -> Axes:
     """Detector mode probabilities over time, one line per hypothesis.
 
     Colours match the path colours of :func:`plot_trajectory` (healthy green, wheel ``j`` in
-    wheel ``j``'s colour). Fault onsets and the detection are vertical lines.
+    wheel ``j``'s colour). Fault onsets and the detection are vertical lines; the decision
+    history (``detection.decisions``) is marked on the top edge: a triangle for each decision
+    (first or second fault), a circle for each withdrawn one (recovered).
     """
     check_result(result)
     with style_context(ax is None):
@@ -334,6 +337,7 @@ def plot_mode_probabilities(result: SimResult, ax: Axes | None = None) -> Axes:
         for h, label in enumerate(result.hypotheses):
             ax.plot(t, probs[:, h], color=hypothesis_color(label, h), lw=1.7, label=label)
         mark_events(ax, result, legend=True)
+        _mark_decision_history(ax, result)
         ax.set_ylim(-0.03, 1.03)
         ax.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + result.dt)
         ax.set_xlabel("t [s]")
@@ -341,6 +345,24 @@ def plot_mode_probabilities(result: SimResult, ax: Axes | None = None) -> Axes:
         ax.set_title(f"Mode probabilities: {_title(result)}")
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     return ax
+
+
+def _mark_decision_history(ax: Axes, result: SimResult) -> None:
+    """Decided / recovered events of ``detection.decisions`` on the top edge of ``ax``."""
+    events = getattr(result.metrics.detection, "decisions", None) or []
+    trans = blended_transform_factory(ax.transData, ax.transAxes)
+    labelled: set[str] = set()
+    for e in events:
+        ev = e.get("event")
+        if ev not in ("decided", "second fault", "recovered"):
+            continue
+        rec = ev == "recovered"
+        name = "recovered" if rec else "decided"
+        ax.plot([float(e["time_s"])], [1.0], transform=trans, clip_on=False, zorder=6,
+                marker="o" if rec else "v", ms=7, ls="none",
+                color=HEALTHY_COLOR if rec else "0.15", markeredgecolor="white",
+                label=f"{name} (wheel {e['wheel']})" if name not in labelled else None)  # fmt: skip
+        labelled.add(name)
 
 
 def _mark_waypoints_reached(ax: Axes, result: SimResult, labels: bool) -> None:

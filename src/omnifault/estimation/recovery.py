@@ -1,0 +1,122 @@
+"""Withdrawing a decision: the healthy hypothesis regains the threshold, and the probe that lets a
+wheel that turns again show it.
+
+Design
+------
+After the first decision the bank keeps the healthy hypothesis (restarted from the decided
+state while it rests at the floor, like every dormant hypothesis). When the wheel turns again (a
+transient jam: a stone, a cable caught for a second) the healthy model predicts the motion and
+the decided one does not - for a sample or two: the decided filter estimates its wheel's
+``(g, o)`` and follows the wheel back to ``g = 1`` within a second, after which the two
+predictions agree and the healthy probability stalls below the threshold (measured: 22 of 36
+jams recovered within 1 s of the release). So the healthy model is tested against a *latched*
+filter, one more filter of the bank that holds the decided fault with fixed vectors (the kind's
+current ``gamma, offset``), restarted from the decided state while the test has no evidence: a
+CUSUM of the healthy filter's robust log-likelihood against the latched one's (at most the
+per-sample cap of :mod:`.robust` per sample), on the same footing as a decision: when it holds
+the decision's log-odds while the healthy hypothesis is more probable than every second-fault
+hypothesis (a second failed wheel makes the latched model wrong too, and must not read as a
+recovery), or the healthy hypothesis holds the threshold in the bank, for
+``recovery_confirm_samples`` the decision is withdrawn (:class:`RecoveryWatch`): status
+``recovered``, the bank back on its healthy models, the decision and the recovery kept in the
+history. While the robot is at rest nothing is learned.
+
+**The probe.** A controller that knows wheel ``j`` does not drive commands it nothing (its
+command has no effect in the model, and costs effort): a wheel that turns again would never be
+seen. While the decided wheel's model says it does not drive (``gamma = 0``, within
+``recovery_window_s`` of the decision) the detector hands out a probe command for it: a wave of
+``recovery_probe`` rad/s and period ``recovery_probe_period_s`` from the decision, flat at the
+amplitude two thirds of the time (a sine twice as large, clipped: a plain sine is near zero too
+often, and a wheel released then stays unseen), its rate kept within the robot's acceleration
+limit. A locked, stuck or free-spinning wheel ignores it (brake, fault,
+dead motor), so the motion is unchanged while the fault lasts; a wheel that turns again moves
+the base by centimetres and a few hundredths of a radian per sample, which the healthy model
+explains within a few samples. The varying probe also makes ``gamma`` and the offset of the
+decided wheel separately observable (a constant command only shows ``gamma omega + o``), which
+the fault-kind comparison uses (:mod:`.kind`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from omnifault.estimation.settings import DetectorSettings
+
+FloatArray = NDArray[np.float64]
+
+
+class RecoveryWatch:
+    """The recovery counter and the probe of the decided wheel.
+
+    Parameters
+    ----------
+    settings : DetectorSettings
+        ``allow_recovery``, ``recovery_confirm_samples``, ``recovery_probe``,
+        ``recovery_probe_period_s``, ``recovery_window_s``.
+    n : int
+        Wheels.
+    max_wheel_accel : float or None
+        The robot's acceleration limit [rad/s^2]: the probe's amplitude is lowered to keep
+        its rate within it.
+    """
+
+    def __init__(self, settings: DetectorSettings, n: int, max_wheel_accel: float | None) -> None:
+        s = settings
+        self.enabled = s.allow_recovery
+        self.need = s.recovery_confirm_samples
+        self.period = s.recovery_probe_period_s
+        amp = s.recovery_probe
+        if max_wheel_accel is not None:
+            # the clipped wave 2 A sin(2 pi t / T) changes at most at 4 pi A / T
+            amp = min(amp, max_wheel_accel * self.period / (4.0 * math.pi))
+        self.amplitude = amp if s.allow_recovery else 0.0
+        self.window = s.recovery_window_s
+        self._zeros = np.zeros(n)
+        self.stop()
+
+    def start(self, t: float, wheel_index: int) -> None:
+        """A first decision on wheel ``wheel_index`` (0-based) at time ``t`` [s]."""
+        self.t0, self.wheel, self.count, self.cusum = t, wheel_index, 0, 0.0
+
+    def stop(self) -> None:
+        self.t0, self.wheel, self.count, self.cusum = math.nan, -1, 0, 0.0
+
+    @property
+    def active(self) -> bool:
+        """A decision is in force and may be withdrawn."""
+        return self.enabled and self.wheel >= 0
+
+    @property
+    def dormant(self) -> bool:
+        """Active with no evidence for the healthy model: the latched filter is restarted."""
+        return self.active and self.cusum <= 0.0
+
+    def accumulate(self, ll_healthy: float, ll_latched: float, cap: float) -> None:
+        """Add one sample's (robust) log-likelihoods of the healthy and the latched filter; no
+        sample adds more than ``cap`` nats."""
+        self.cusum = max(0.0, self.cusum + min(ll_healthy - ll_latched, cap))
+
+    def observe(
+        self, p_healthy: float, threshold: float, log_odds: float, ahead: bool
+    ) -> bool:
+        """Count one sample: the healthy hypothesis at ``threshold`` in the bank, or the CUSUM
+        at ``log_odds`` while the healthy hypothesis is ``ahead`` of every second-fault one;
+        True when the recovery is confirmed."""
+        if not self.active:
+            return False
+        ok = p_healthy >= threshold or (ahead and self.cusum >= log_odds)
+        self.count = self.count + 1 if ok else 0
+        return self.count >= self.need
+
+    def probe(self, t: float, gamma_hat: FloatArray) -> FloatArray:
+        """The probe command (n,) [rad/s] for the step from time ``t``."""
+        j = self.wheel
+        if j < 0 or self.amplitude <= 0 or gamma_hat[j] != 0.0 or t - self.t0 > self.window:
+            return self._zeros
+        p = self._zeros.copy()
+        wave = 2.0 * math.sin(2.0 * math.pi * (t - self.t0) / self.period)
+        p[j] = self.amplitude * min(max(wave, -1.0), 1.0)
+        return p
