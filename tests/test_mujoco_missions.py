@@ -98,15 +98,18 @@ def test_locked_wheel_is_not_taken_for_free_spinning(wheel):
     np.testing.assert_array_equal(last.offset_hat, 0.0)
 
 
-@pytest.mark.parametrize("wheel", [1, 3])  # wheel 2 on this profile: held model copes (60 s)
-def test_without_the_free_hypothesis_the_lag_is_taken_for_a_second_fault(wheel):
+@pytest.mark.parametrize("wheel", [1, 3])
+def test_without_the_free_hypothesis_the_lag_is_not_taken_for_a_second_fault(wheel):
+    """The held (stuck/locked) model of a free wheel lags behind it; that lag used to be read as
+    a second fault within seconds. A second fault now needs second_fault_confirm_samples above
+    the threshold and a second wheel that calibration cannot explain, so the wheel stays
+    decided with a held model; without the free-spinning filter no decision is withdrawn."""
     off = DetectorSettings(watch_free_wheel=False)
     det, outs = run_free_like(wheel, 10.0, "free", settings=off)
-    assert det.decisions[0].wheel == wheel
+    assert [d.wheel for d in det.decisions] == [wheel]
     assert all(o.kind != "free" for o in outs)
-    # the held (stuck/locked) model of the wheel cannot follow it: a false second fault
-    assert len(det.decisions) == 2 and det.decisions[1].wheel != wheel
-    assert outs[-1].status == "uncontrollable"
+    assert not any(e.event == "recovered" for e in det.events)
+    assert outs[-1].status == "fault"
 
 
 def test_second_fault_while_the_free_test_runs():
@@ -190,9 +193,12 @@ def test_free_spinning_wheel_isolated_adopted_and_mission_completed(sim, wheel):
     assert np.max(np.abs(res.omega_actual[after, wheel - 1])) > 1.0
 
 
-def test_free_spinning_wheel_without_its_hypothesis_is_stopped_as_a_second_fault(sim):
+def test_free_spinning_wheel_without_its_hypothesis_is_not_stopped_as_a_second_fault(sim):
+    """Without the free-spinning hypothesis the held model lags behind the wheel; the robot
+    used to be stopped as uncontrollable on that lag. The second-fault rule (sustained
+    evidence, a second wheel beyond calibration) keeps it going with the held model."""
     res = sim.run(short_mission(1, "free", {"watch_free_wheel": False}), controller="fault-aware")
     m = res.metrics.to_dict()
-    assert m["detection"]["wheel"] == 1
-    assert m["status"] == "uncontrollable"
-    assert m["waypoints_reached"] < 2
+    assert m["detection"]["wheel"] == 1 and m["detection"]["kind"] != "free"
+    assert not any(e["event"] == "second fault" for e in m["detection"]["decisions"])
+    assert m["status"] == "completed"

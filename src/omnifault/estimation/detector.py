@@ -181,7 +181,7 @@ class FaultDetector:
         self._robust = RobustEvidence(settings, settings.max_sample_evidence * self._h)
         self._qnoise = CommandChangeNoise(self.n, self.dt, self.wheel_std, settings)
         self._kinds = KindTracker(settings.kind_switch_probability)
-        self._watch = RecoveryWatch(settings, self.n, params.max_wheel_accel)
+        self._watch = RecoveryWatch(settings, self.n, self.dt, params.max_wheel_accel)
         self._prior_var = (settings.gamma_prior_std**2, settings.offset_prior_std**2)
         self._mask_all = np.ones(self.n + 1)
         self._word = "failed" if settings.estimate_gamma or settings.estimate_offset else "locked"
@@ -326,6 +326,7 @@ class FaultDetector:
         if self._history is not None:
             self._history.append(self._t, w, bank.pose(ref), zv is not None)
         self._w = w
+        self._watch.command(w)
         var = self._qnoise.step(w)
         bank.set_wheel_variance(var)
         cal = self._cal
@@ -416,7 +417,9 @@ class FaultDetector:
             self._free.accumulate(ll[F], ll[ref])
         L = self._bank.latched_slot
         if L is not None and self._watch.active and not at_rest:
-            self._watch.accumulate(ll[0], ll[L], self._robust.cap)
+            if self._follows_command():
+                # evidence counts only while the wheel turns at its command
+                self._watch.accumulate(ll[0], ll[L], self._robust.cap)
         new = self._decide()
         if self._free.active:
             # after the decision: a second fault ends the test
@@ -431,7 +434,8 @@ class FaultDetector:
         lp = self._probs.log_p
         if phase is Phase.ONE_FAULT and self._watch.observe(
             math.exp(lp[0]), s.threshold, self._h,
-            all([lp[0] >= x for h, x in enumerate(lp) if h not in (0, self._ref)]),
+            all([lp[0] >= x for h, x in enumerate(lp) if h not in (0, self._ref)])
+            and self._follows_command(),
         ):
             self._recover()
             return False
@@ -446,6 +450,26 @@ class FaultDetector:
             return False
         self._latch(best, pbest)
         return True
+
+    def _follows_command(self) -> bool:
+        """The decided wheel turns at its command, as the free-spinning filter estimates its
+        speed, and the command moved by ``recovery_min_command_change`` within the last second:
+        a wheel that drives again follows it, a free-spinning or stuck one does not (it
+        ignores the probe; a free wheel coasting at a steady command cannot be told from one
+        that drives). False without that filter (a free wheel could not be told from a
+        wheel that drives again)."""
+        first, bank, s = self._first, self._bank, self.settings
+        assert first is not None
+        slot = bank.free_slot if self._free.active else None
+        if slot is None:
+            return False
+        w = float(self._w[first.slot - 1])
+        if abs(w) < 2.0 * s.offset_snap or not self._watch.command_varied:
+            return False
+        speed, var = float(bank.X[slot, 4]), max(float(bank.P[slot, 4, 4]), 0.0)
+        tol = max(s.calibration_range * abs(w), s.offset_snap) + s.snap_sigmas * math.sqrt(var)
+        # at the command, and told apart from a stopped wheel
+        return abs(speed - w) <= tol < abs(speed)
 
     def _within_calibration(self, slot: int) -> bool:
         """Hypothesis ``slot``'s wheel cannot be told from a calibration error now: the speed
@@ -516,7 +540,9 @@ class FaultDetector:
 
     def _test_free(self) -> None:
         """Decide whether the decided wheel spins freely; if so its filter takes that model."""
-        if not self._free.confirm(self._h, self.settings.confirm_samples):
+        # a wheel that follows its command (a recovery under test) is not free-spinning
+        drives = self._watch.active and self._follows_command()
+        if not self._free.confirm(self._h, self.settings.confirm_samples, not drives):
             return
         ref = self._ref
         self._bank.free_takes_over(ref)
@@ -525,6 +551,9 @@ class FaultDetector:
         self._labels = tuple(labels)
         self._kinds.set_free(self._free.cusum)
         self._event(ref, "free", "kind")
+        # a dead motor is not a jam: the decision is no longer tested for a recovery (a free
+        # model can mimic a wheel that follows its command for seconds at a time)
+        self._watch.stop()
 
     def _classify(self, slot: int, tracked: bool = False) -> tuple[float, float, str]:
         """Fault vectors ``(gamma, offset)`` and kind of hypothesis ``slot``'s wheel. The
@@ -539,7 +568,10 @@ class FaultDetector:
                 kind = "free"
             return g, o, kind
         probs = kind_posterior(x, P, *self._prior_var, s.kind_simplicity_log_odds)
-        if self._kinds.observe(probs) and self._decisions:
+        hold = self._watch.active and (
+            self._watch.cusum >= 0.25 * self._h or self._follows_command()
+        )
+        if self._kinds.observe(probs, hold=hold) and self._decisions:
             self._event(slot, str(self._kinds.kind), "kind")
         return _kind_vectors(x, P, str(self._kinds.kind), self.params.max_wheel_speed)
 

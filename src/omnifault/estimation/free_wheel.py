@@ -20,7 +20,9 @@ one explains it as well but with a wider prediction, so its CUSUM stays at 0 - a
 keeps its ``gamma``, which a fast offset would absorb; a stuck wheel is now and then taken for a
 free one, which only widens its speed's error bar (``benchmarks/mujoco_missions.py``,
 ``benchmarks/fdi.py``). A second fault ends the test (the lag it causes is not a free-spinning
-first wheel).
+first wheel). While the wheel follows its command (it turns again, :mod:`.recovery`) the test
+does not conclude: the free model explains a wheel that drives again too, and that is the
+recovery's to decide.
 """
 
 from __future__ import annotations
@@ -67,9 +69,10 @@ class FreeWheelTest:
         """Add one sample's log-likelihoods of the free-spinning and of the decided filter."""
         self.cusum = max(0.0, self.cusum + ll_free - ll_decided)
 
-    def confirm(self, log_odds: float, samples: int) -> bool:
-        """Count the sample; True (once) when the CUSUM has held ``log_odds`` for ``samples``."""
-        self.count = self.count + 1 if self.cusum >= log_odds else 0
+    def confirm(self, log_odds: float, samples: int, allowed: bool = True) -> bool:
+        """Count the sample; True (once) when the CUSUM has held ``log_odds`` for ``samples``
+        (counted only while ``allowed``: not while the wheel follows its command)."""
+        self.count = self.count + 1 if self.cusum >= log_odds and allowed else 0
         if self.count < samples:
             return False
         self.found, self.active = True, False

@@ -20,8 +20,11 @@ is the Savage-Dickey ratio: posterior over prior density at the restricted value
 2-D Gaussian density: no more filters, a few floats per step. A prior of
 ``kind_simplicity_log_odds`` per parameter fewer makes the simplest model the answer until the
 evidence is clear: right after a decision (two or three samples) the kind is ``locked`` unless
-the estimate already shows a speed or an effectiveness, and it moves to ``stuck`` or ``partial``
-only when their posterior reaches ``kind_switch_probability`` (hysteresis: no flicker). A wheel
+another kind's posterior already reaches ``kind_switch_probability``, and it moves to ``stuck``
+or ``partial`` only when their posterior reaches it (hysteresis: no flicker), and not
+while a recovery is being tested (a wheel that turns again first looks partial: the kind, and
+the probe that goes with ``gamma = 0``, are held until the test decides, :mod:`.recovery`). A
+wheel
 found free-spinning is ``free`` with the probability given by its CUSUM against the decided
 filter. The fault vectors handed to the controller follow the kind: ``(0, 0)`` locked,
 ``(0, E[o | g = 0])`` stuck, ``(E[g | o = 0], 0)`` partial.
@@ -100,16 +103,20 @@ class KindTracker:
         self.kind: str | None = None
         self.confidence: float | None = None
 
-    def observe(self, probs: tuple[float, float, float]) -> bool:
-        """Take this step's posterior; True when the kind changed (not at the first call)."""
+    def observe(self, probs: tuple[float, float, float], hold: bool = False) -> bool:
+        """Take this step's posterior; True when the kind changed (not at the first call).
+        ``hold`` keeps the kind whatever the posterior (a recovery is being tested)."""
         best = max(range(3), key=lambda i: probs[i])
         if self.kind is None:
+            # the simplest model unless another one is clearly better
+            if probs[best] < self.switch:
+                best = 0
             self.kind, self.confidence = KINDS[best], probs[best]
             return False
         if self.kind == "free":
             return False
         cur = KINDS.index(self.kind)
-        if best != cur and probs[best] >= self.switch:
+        if best != cur and probs[best] >= self.switch and not hold:
             self.kind, self.confidence = KINDS[best], probs[best]
             return True
         self.confidence = probs[cur]

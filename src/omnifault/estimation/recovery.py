@@ -6,20 +6,35 @@ Design
 After the first decision the bank keeps the healthy hypothesis (restarted from the decided
 state while it rests at the floor, like every dormant hypothesis). When the wheel turns again (a
 transient jam: a stone, a cable caught for a second) the healthy model predicts the motion and
-the decided one does not - for a sample or two: the decided filter estimates its wheel's
-``(g, o)`` and follows the wheel back to ``g = 1`` within a second, after which the two
-predictions agree and the healthy probability stalls below the threshold (measured: 22 of 36
-jams recovered within 1 s of the release). So the healthy model is tested against a *latched*
-filter, one more filter of the bank that holds the decided fault with fixed vectors (the kind's
-current ``gamma, offset``), restarted from the decided state while the test has no evidence: a
-CUSUM of the healthy filter's robust log-likelihood against the latched one's (at most the
-per-sample cap of :mod:`.robust` per sample), on the same footing as a decision: when it holds
-the decision's log-odds while the healthy hypothesis is more probable than every second-fault
-hypothesis (a second failed wheel makes the latched model wrong too, and must not read as a
-recovery), or the healthy hypothesis holds the threshold in the bank, for
-``recovery_confirm_samples`` the decision is withdrawn (:class:`RecoveryWatch`): status
-``recovered``, the bank back on its healthy models, the decision and the recovery kept in the
-history. While the robot is at rest nothing is learned.
+the decided one does not - for a sample or two only: the decided filter estimates its wheel's
+``(g, o)`` and follows the wheel back towards ``g = 1``, after which the two predictions agree
+and the healthy probability stalls below the threshold. So the healthy model is tested against
+a *latched* filter, one more filter of the bank that holds the decided fault with fixed vectors
+(the kind's current ``gamma, offset``), restarted from the decided state while the test has no
+evidence: a CUSUM of the healthy filter's robust log-likelihood against the latched one's, at
+most the per-sample cap of :mod:`.robust` per sample, on the same footing as a decision.
+
+The latched model can be beaten by more than a wheel that drives again: a second failed wheel
+makes it wrong too, and a free-spinning wheel (motor dead, dragged by the base) is held at no
+model's speed. So the CUSUM counts only while the wheel *follows its command*, and a recovery
+is confirmed only then and while the healthy hypothesis is at least as probable as every
+second-fault hypothesis. "Follows" uses the free-spinning filter (:mod:`.free_wheel`, ``g = 0``
+and a fast-walking speed), which estimates the wheel's actual speed: it must match the command
+within ``calibration_range`` (at least ``offset_snap``) plus ``snap_sigmas`` standard deviations,
+be told apart from zero by the same margin, and the command must have moved by
+``recovery_min_command_change`` within the last two seconds (a free wheel coasting at a steady
+command cannot be told from one that drives; the probe swings by twice its amplitude every half
+period). A free or stuck wheel ignores the probe, a wheel that drives again follows it. The
+same conditions hold for the healthy hypothesis' own probability; without the free-spinning
+filter no decision is withdrawn, and a wheel found free-spinning is no longer tested (a dead
+motor is not a jam, and a free model follows a slowly changing command by chance for seconds
+at a time). When the CUSUM holds the decision's log-odds, or the healthy hypothesis holds the
+threshold in the bank, for ``recovery_confirm_samples`` samples, the decision is withdrawn
+(:class:`RecoveryWatch`): status ``recovered``, the bank back on its healthy models, the
+decision and the recovery kept in the history. While the robot is at rest nothing is counted.
+While the CUSUM holds a quarter of the decision's log-odds, or the wheel follows its command,
+the fault kind is not changed and the free-spinning test does not conclude (a wheel that turns
+again first looks partial, or free, and a partial wheel gets no probe).
 
 **The probe.** A controller that knows wheel ``j`` does not drive commands it nothing (its
 command has no effect in the model, and costs effort): a wheel that turns again would never be
@@ -28,17 +43,17 @@ seen. While the decided wheel's model says it does not drive (``gamma = 0``, wit
 ``recovery_probe`` rad/s and period ``recovery_probe_period_s`` from the decision, flat at the
 amplitude two thirds of the time (a sine twice as large, clipped: a plain sine is near zero too
 often, and a wheel released then stays unseen), its rate kept within the robot's acceleration
-limit. A locked, stuck or free-spinning wheel ignores it (brake, fault,
-dead motor), so the motion is unchanged while the fault lasts; a wheel that turns again moves
-the base by centimetres and a few hundredths of a radian per sample, which the healthy model
-explains within a few samples. The varying probe also makes ``gamma`` and the offset of the
-decided wheel separately observable (a constant command only shows ``gamma omega + o``), which
-the fault-kind comparison uses (:mod:`.kind`).
+limit. A locked, stuck or free-spinning wheel ignores it (brake, fault, dead motor), so the
+motion is unchanged while the fault lasts; a wheel that turns again moves the base by
+centimetres and a few hundredths of a radian per sample. The varying probe also makes ``gamma``
+and the offset of the decided wheel separately observable (a constant command only shows
+``gamma omega + o``), which the fault-kind comparison uses (:mod:`.kind`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,15 +70,19 @@ class RecoveryWatch:
     ----------
     settings : DetectorSettings
         ``allow_recovery``, ``recovery_confirm_samples``, ``recovery_probe``,
-        ``recovery_probe_period_s``, ``recovery_window_s``.
+        ``recovery_probe_period_s``, ``recovery_window_s``, ``recovery_min_command_change``.
     n : int
         Wheels.
+    dt : float
+        Sample time [s].
     max_wheel_accel : float or None
         The robot's acceleration limit [rad/s^2]: the probe's amplitude is lowered to keep
         its rate within it.
     """
 
-    def __init__(self, settings: DetectorSettings, n: int, max_wheel_accel: float | None) -> None:
+    def __init__(
+        self, settings: DetectorSettings, n: int, dt: float, max_wheel_accel: float | None
+    ) -> None:
         s = settings
         self.enabled = s.allow_recovery
         self.need = s.recovery_confirm_samples
@@ -74,15 +93,31 @@ class RecoveryWatch:
             amp = min(amp, max_wheel_accel * self.period / (4.0 * math.pi))
         self.amplitude = amp if s.allow_recovery else 0.0
         self.window = s.recovery_window_s
+        self.min_change = s.recovery_min_command_change
         self._zeros = np.zeros(n)
+        self._recent: deque[float] = deque(maxlen=max(1, round(2.0 / dt)))
         self.stop()
+
+    def command(self, omega: FloatArray) -> None:
+        """Record the command of the step (the decided wheel's, for :attr:`command_varied`)."""
+        if self.wheel >= 0:
+            self._recent.append(float(omega[self.wheel]))
+
+    @property
+    def command_varied(self) -> bool:
+        """The decided wheel's command moved by ``recovery_min_command_change`` [rad/s] within
+        the last two seconds."""
+        r = self._recent
+        return bool(r) and max(r) - min(r) >= self.min_change
 
     def start(self, t: float, wheel_index: int) -> None:
         """A first decision on wheel ``wheel_index`` (0-based) at time ``t`` [s]."""
         self.t0, self.wheel, self.count, self.cusum = t, wheel_index, 0, 0.0
+        self._recent.clear()
 
     def stop(self) -> None:
         self.t0, self.wheel, self.count, self.cusum = math.nan, -1, 0, 0.0
+        self._recent.clear()
 
     @property
     def active(self) -> bool:
@@ -100,14 +135,15 @@ class RecoveryWatch:
         self.cusum = max(0.0, self.cusum + min(ll_healthy - ll_latched, cap))
 
     def observe(
-        self, p_healthy: float, threshold: float, log_odds: float, ahead: bool
+        self, p_healthy: float, threshold: float, log_odds: float, plausible: bool
     ) -> bool:
-        """Count one sample: the healthy hypothesis at ``threshold`` in the bank, or the CUSUM
-        at ``log_odds`` while the healthy hypothesis is ``ahead`` of every second-fault one;
-        True when the recovery is confirmed."""
+        """Count one sample: the healthy hypothesis at ``threshold`` in the bank or the CUSUM
+        at ``log_odds``, while a recovery is ``plausible`` (the healthy hypothesis ahead of
+        every second-fault one, the wheel following its command); True when the recovery is
+        confirmed."""
         if not self.active:
             return False
-        ok = p_healthy >= threshold or (ahead and self.cusum >= log_odds)
+        ok = plausible and (p_healthy >= threshold or self.cusum >= log_odds)
         self.count = self.count + 1 if ok else 0
         return self.count >= self.need
 

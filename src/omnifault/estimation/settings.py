@@ -156,6 +156,9 @@ class DetectorSettings(BaseModel):
         Period [s] of the probe (a clipped sine from the decision), in [0.2, 20].
     recovery_window_s : float
         How long after a decision the probe runs [s], in [0, 3600].
+    recovery_min_command_change : float
+        A recovery is counted only while the decided wheel's command moved by at least this
+        within the last two seconds [rad/s], in [0, 40] (:mod:`.recovery`).
     kind_simplicity_log_odds : float
         Prior log-odds [nats] per fault parameter fewer: locked (no parameter) over stuck or
         partial (one) in the model comparison of the fault kind, in [0, 20].
@@ -216,6 +219,9 @@ class DetectorSettings(BaseModel):
     recovery_probe: float = Field(default=4.0, ge=0, le=20.0, description="[rad/s]")
     recovery_probe_period_s: float = Field(default=4.0, ge=0.2, le=20.0, description="[s]")
     recovery_window_s: float = Field(default=10.0, ge=0, le=3600.0, description="[s]")
+    recovery_min_command_change: float = Field(
+        default=2.0, ge=0, le=40.0, description="[rad/s]"
+    )
     kind_simplicity_log_odds: float = Field(default=2.0, ge=0, le=20.0, description="[nats]")
     kind_switch_probability: float = Field(default=0.9, ge=0.5, lt=1.0)
     keep_history: bool = True
