@@ -417,9 +417,9 @@ class FaultDetector:
             self._free.accumulate(ll[F], ll[ref])
         L = self._bank.latched_slot
         if L is not None and self._watch.active and not at_rest:
-            if self._follows_command():
-                # evidence counts only while the wheel turns at its command
-                self._watch.accumulate(ll[0], ll[L], self._robust.cap)
+            # evidence counts only while the wheel turns at its command; a sample where it does
+            # not takes one sample's worth (the cap) away
+            self._watch.accumulate(ll[0], ll[L], self._robust.cap, self._follows_command())
         new = self._decide()
         if self._free.active:
             # after the decision: a second fault ends the test
@@ -450,6 +450,11 @@ class FaultDetector:
             return False
         self._latch(best, pbest)
         return True
+
+    def _recovery_under_test(self) -> bool:
+        """The healthy model gained a quarter of the decision's log-odds on the latched one
+        while the wheel followed its command (:mod:`.recovery`)."""
+        return self._watch.active and self._watch.cusum >= 0.25 * self._h
 
     def _follows_command(self) -> bool:
         """The decided wheel turns at its command, as the free-spinning filter estimates its
@@ -540,9 +545,9 @@ class FaultDetector:
 
     def _test_free(self) -> None:
         """Decide whether the decided wheel spins freely; if so its filter takes that model."""
-        # a wheel that follows its command (a recovery under test) is not free-spinning
-        drives = self._watch.active and self._follows_command()
-        if not self._free.confirm(self._h, self.settings.confirm_samples, not drives):
+        # a wheel whose recovery is under test is not taken for a free-spinning one
+        allowed = not self._recovery_under_test()
+        if not self._free.confirm(self._h, self.settings.confirm_samples, allowed):
             return
         ref = self._ref
         self._bank.free_takes_over(ref)
@@ -568,10 +573,7 @@ class FaultDetector:
                 kind = "free"
             return g, o, kind
         probs = kind_posterior(x, P, *self._prior_var, s.kind_simplicity_log_odds)
-        hold = self._watch.active and (
-            self._watch.cusum >= 0.25 * self._h or self._follows_command()
-        )
-        if self._kinds.observe(probs, hold=hold) and self._decisions:
+        if self._kinds.observe(probs, hold=self._recovery_under_test()) and self._decisions:
             self._event(slot, str(self._kinds.kind), "kind")
         return _kind_vectors(x, P, str(self._kinds.kind), self.params.max_wheel_speed)
 

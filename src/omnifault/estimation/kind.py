@@ -20,8 +20,13 @@ is the Savage-Dickey ratio: posterior over prior density at the restricted value
 2-D Gaussian density: no more filters, a few floats per step. A prior of
 ``kind_simplicity_log_odds`` per parameter fewer makes the simplest model the answer until the
 evidence is clear: right after a decision (two or three samples) the kind is ``locked`` unless
-another kind's posterior already reaches ``kind_switch_probability``, and it moves to ``stuck``
-or ``partial`` only when their posterior reaches it (hysteresis: no flicker), and not
+another kind's posterior already reaches ``kind_switch_probability`` or locked's falls below
+``1 - kind_switch_probability``, and it changes only when another kind reaches that posterior
+or the current one falls below that level (hysteresis: no flicker). On steady commands only
+``g omega + o`` is known, so stuck and partial explain the wheel equally well and neither
+reaches the switch level; locked is then clearly wrong and the more probable of the two is
+taken - its fault vectors give the wheel the right speed either way (the probe or varying
+commands tell the two apart later), and not
 while a recovery is being tested (a wheel that turns again first looks partial: the kind, and
 the probe that goes with ``gamma = 0``, are held until the test decides, :mod:`.recovery`). A
 wheel
@@ -107,16 +112,17 @@ class KindTracker:
         """Take this step's posterior; True when the kind changed (not at the first call).
         ``hold`` keeps the kind whatever the posterior (a recovery is being tested)."""
         best = max(range(3), key=lambda i: probs[i])
+        out = 1.0 - self.switch  # a kind this improbable is clearly wrong
         if self.kind is None:
-            # the simplest model unless another one is clearly better
-            if probs[best] < self.switch:
+            # the simplest model unless another one is clearly better or it is clearly wrong
+            if probs[best] < self.switch and probs[0] > out:
                 best = 0
             self.kind, self.confidence = KINDS[best], probs[best]
             return False
         if self.kind == "free":
             return False
         cur = KINDS.index(self.kind)
-        if best != cur and probs[best] >= self.switch and not hold:
+        if best != cur and (probs[best] >= self.switch or probs[cur] < out) and not hold:
             self.kind, self.confidence = KINDS[best], probs[best]
             return True
         self.confidence = probs[cur]

@@ -16,7 +16,8 @@ most the per-sample cap of :mod:`.robust` per sample, on the same footing as a d
 
 The latched model can be beaten by more than a wheel that drives again: a second failed wheel
 makes it wrong too, and a free-spinning wheel (motor dead, dragged by the base) is held at no
-model's speed. So the CUSUM counts only while the wheel *follows its command*, and a recovery
+model's speed. So the CUSUM counts only while the wheel *follows its command* (a sample where
+it does not takes one sample's cap away; the CUSUM is bounded by four caps), and a recovery
 is confirmed only then and while the healthy hypothesis is at least as probable as every
 second-fault hypothesis. "Follows" uses the free-spinning filter (:mod:`.free_wheel`, ``g = 0``
 and a fast-walking speed), which estimates the wheel's actual speed: it must match the command
@@ -32,9 +33,12 @@ at a time). When the CUSUM holds the decision's log-odds, or the healthy hypothe
 threshold in the bank, for ``recovery_confirm_samples`` samples, the decision is withdrawn
 (:class:`RecoveryWatch`): status ``recovered``, the bank back on its healthy models, the
 decision and the recovery kept in the history. While the robot is at rest nothing is counted.
-While the CUSUM holds a quarter of the decision's log-odds, or the wheel follows its command,
-the fault kind is not changed and the free-spinning test does not conclude (a wheel that turns
-again first looks partial, or free, and a partial wheel gets no probe).
+While the CUSUM holds a quarter of the decision's log-odds the fault kind is not changed and
+the free-spinning test does not conclude (a wheel that turns again first looks partial, or
+free, and a partial wheel gets no probe). The "follows" check alone is too loose for that (the
+free-spinning filter's speed is uncertain by about 1 rad/s): holding the kind on it kept
+partial wheels at ``locked`` (wheel-speed error 0.72 rad/s at the end of the FDI benchmark's
+partial runs, against 0.07 before).
 
 **The probe.** A controller that knows wheel ``j`` does not drive commands it nothing (its
 command has no effect in the model, and costs effort): a wheel that turns again would never be
@@ -129,10 +133,14 @@ class RecoveryWatch:
         """Active with no evidence for the healthy model: the latched filter is restarted."""
         return self.active and self.cusum <= 0.0
 
-    def accumulate(self, ll_healthy: float, ll_latched: float, cap: float) -> None:
+    def accumulate(
+        self, ll_healthy: float, ll_latched: float, cap: float, follows: bool = True
+    ) -> None:
         """Add one sample's (robust) log-likelihoods of the healthy and the latched filter; no
-        sample adds more than ``cap`` nats."""
-        self.cusum = max(0.0, self.cusum + min(ll_healthy - ll_latched, cap))
+        sample adds more than ``cap`` nats. A sample where the wheel does not follow its
+        command takes ``cap`` away instead. The CUSUM stays within ``[0, 4 cap]``."""
+        step = min(ll_healthy - ll_latched, cap) if follows else -cap
+        self.cusum = min(max(0.0, self.cusum + step), 4.0 * cap)
 
     def observe(
         self, p_healthy: float, threshold: float, log_odds: float, plausible: bool
