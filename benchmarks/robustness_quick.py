@@ -103,10 +103,10 @@ def jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
         mj = cell.get("plant") == "mujoco"
         for i in range(n_free if not mj else max(1, n_free // 3)):
             sc = scenario(cell, duration=300.0, waypoints=PAPER_LOOP * 8, faults=[],
-                          name=f"{name}-free-{i}")
+                          name=f"{name}-ff-{i}")
             out.append({"cell": name, "type": "fault-free", "scenario": sc,
                         "seed": int(rng.integers(2**31))})
-        for i in range(args.faults if not mj else max(1, args.faults // 2)):
+        for i in range(args.faults if not mj else (max(1, args.faults // 2) if args.faults else 0)):
             kind = KINDS[i % len(KINDS)]
             f: dict[str, Any] = {"wheel": int(rng.integers(1, 4)),
                                  "time": round(float(rng.uniform(5.0, 35.0)), 2), "kind": kind}
@@ -118,7 +118,7 @@ def jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                           name=f"{name}-{kind}-{i}")
             out.append({"cell": name, "type": kind, "scenario": sc,
                         "seed": int(rng.integers(2**31))})
-        for i in range(args.jams if not mj else max(1, args.jams // 2)):
+        for i in range(args.jams if not mj else (max(1, args.jams // 2) if args.jams else 0)):
             t0 = round(float(rng.uniform(5.0, 35.0)), 2)
             f = {"wheel": int(rng.integers(1, 4)), "time": t0, "kind": "locked",
                  "until": t0 + 1.0}
@@ -189,6 +189,10 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         free = [r for r in rs if r["type"] == "fault-free"]
         hours = sum(r["sim_time_s"] for r in free) / 3600.0
         fa = sum(r["false_alarms"] for r in free)
+        # decisions before the onset of faulty runs are false alarms too
+        pre = [r for r in rs if r["type"] != "fault-free"]
+        pre_hours = sum(min(r["onset_s"], r["sim_time_s"]) for r in pre) / 3600.0
+        pre_fa = sum(r["false_alarms"] for r in pre)
         faulty = [r for r in rs if r["type"] in KINDS]
         det = [r for r in faulty if r["detected"]]
         iso = [r for r in det if r["wheel"] == r["true_wheel"]]
@@ -201,6 +205,7 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
         out = {
             "fault_free_hours": hours, "false_alarms": fa,
             "false_alarms_per_h": fa / hours if hours else None,
+            "pre_onset_hours": pre_hours, "pre_onset_false_alarms": pre_fa,
             "fault_free_stopped": sum(r["uncontrollable"] for r in free),
             "faulty_runs": len(faulty), "isolated": len(iso), "kind_ok": len(kind_ok),
             "isolation": len(iso) / len(faulty) if faulty else None,
@@ -253,7 +258,7 @@ def fmt(summary: dict[str, Any]) -> str:
 
     lines = [f"{'cell':18s} {'ff h':>5s} {'FA':>3s} {'FA/h':>5s} {'stop':>4s} {'iso':>6s} "
              f"{'kind':>6s} {'d50':>5s} {'d95':>5s} {'2nd':>3s} {'done':>5s} {'jam':>5s} "
-             f"{'rej/h':>6s}  L/S/P/F isolated"]
+             f"{'rej/h':>6s} {'pre h/FA':>8s}  L/S/P/F isolated"]
     for c, s in summary.items():
         lines.append(
             f"{c:18s} {f(s['fault_free_hours'], 1):>5s} {s['false_alarms']:>3d} "
@@ -261,7 +266,8 @@ def fmt(summary: dict[str, Any]) -> str:
             f"{f(s['isolation']):>6s} {f(s['kind_accuracy']):>6s} "
             f"{f(s['delay_median_s']):>5s} {f(s['delay_p95_s']):>5s} {s['second_faults']:>3d} "
             f"{f(s['completed']):>5s} {s['recovered_1s']:>2d}/{s['jams']:<2d} "
-            f"{f(s['rejected_per_h'], 0):>6s}  "
+            f"{f(s['rejected_per_h'], 0):>6s} "
+            f"{f(s['pre_onset_hours'], 1):>5s}/{s['pre_onset_false_alarms']:<2d}  "
             + " ".join(s[f"{k}_isolated"] for k in KINDS)
         )
     return "\n".join(lines)

@@ -1,9 +1,10 @@
 """Fault detection and isolation: EKF, EKF bank with Bayesian mode probabilities, decision logic.
 
 Modules: :mod:`.ekf` (one filter), :mod:`.detector` (:class:`FaultDetector`, which runs
-:mod:`.bank`, :mod:`.probabilities`, :mod:`.decision` and :mod:`.free_wheel`), :mod:`.output`
-(what it reports), :mod:`.bound` and :mod:`.history` (the information bound on the delay),
-:mod:`.scoring` (decisions against true faults), :mod:`.settings`.
+:mod:`.bank`, :mod:`.robust`, :mod:`.calibration`, :mod:`.probabilities`, :mod:`.decision`,
+:mod:`.recovery`, :mod:`.kind` and :mod:`.free_wheel`), :mod:`.output` (what it reports),
+:mod:`.bound` and :mod:`.history` (the information bound on the delay), :mod:`.scoring`
+(decisions against true faults), :mod:`.settings`.
 
 >>> from omnifault.estimation import FaultDetector, DetectorSettings
 >>> from omnifault.model import RobotParams

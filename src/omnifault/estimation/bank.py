@@ -34,10 +34,11 @@ healthy-like values, from which it reacts slowly to a real fault: this is why th
 restarts within 3 nats of its level.)
 
 **Model error.** ``speed_error_rel`` adds process noise proportional to the commanded wheel
-speeds. Without it a wheel radius 1 % off is enough for a fault hypothesis with a fitted
-``gamma`` to beat the healthy one persistently (a false alarm within seconds); 5 % keeps 1-3 %
-scale errors quiet for a few hundredths of a second of extra delay (see the benchmark's mismatch
-sweep).
+speeds, for what neither the calibration (:mod:`.calibration`, which absorbs constant radius
+errors) nor the command-change noise (:mod:`.robust`, motor lag) covers: random slip, roller
+effects. Without the calibration 5 % was needed to keep 1-3 % scale errors quiet; with it 2 %
+is enough (``benchmarks/fdi.py --quick``: locked-wheel delay median 0.255 s against 0.279 s at
+5 %, partial 0.337 s against 0.427 s; no false alarm in the mismatch sweep even at 0).
 
 **After the first fault** (:meth:`FilterBank.rebase`, :meth:`FilterBank.follow_first`) the
 filter of every other wheel ``h`` models wheels ``j`` and ``h`` failed, wheel ``j`` at the

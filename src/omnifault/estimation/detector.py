@@ -7,27 +7,47 @@ innovations, ``S``, NIS, log-likelihoods of all hypotheses) is one compiled CasA
 
 :class:`FaultDetector` runs the pieces, one module each, in this order every step:
 
-1. :mod:`.bank` restarts the dormant filters and steps every filter (:class:`.FilterBank`);
-2. :mod:`.probabilities` freezes the hypotheses that carry no information now and updates the
-   others' probabilities in the log domain, with a floor or a Markov prior;
-3. :mod:`.decision` latches a fault decision and classifies the fault (locked, stuck, partial);
-4. :mod:`.free_wheel` tests, after the first decision, whether the decided wheel spins freely.
+1. :mod:`.bank` restarts the dormant filters (and the free-spinning and latched filters while
+   their tests have no evidence) and steps every filter (:class:`.FilterBank`) with the
+   calibration in force and the wheel-speed noise of this command change (:mod:`.robust`);
+2. :mod:`.robust` gates the sample: one that no filter explains is rejected (the filters keep
+   their predictions; a run of rejections re-localises them);
+3. :mod:`.calibration` steps the calibration filter on the decided model, learning only while
+   the bank is confident;
+4. :mod:`.probabilities` freezes the hypotheses that carry no information now and updates the
+   others' probabilities with the robust (Huber, capped) log-likelihoods, in the log domain,
+   with a floor or a Markov prior;
+5. :mod:`.decision` latches a first fault, a second one on sustained evidence only, and
+   :mod:`.recovery` withdraws a decision when the wheel turns again;
+6. :mod:`.kind` names the decided fault (locked, stuck, partial) with a confidence, and
+   :mod:`.free_wheel` tests whether it spins freely.
 
-Their design notes are in those modules; :mod:`.bound` holds the information bound on the
-detection delay and :mod:`.scoring` the scorer of decisions against true faults.
+Their design notes, with what was measured, are in those modules; :mod:`.bound` holds the
+information bound on the detection delay and :mod:`.scoring` the scorer of decisions against
+true faults.
 
 Design
 ------
 **Phases** (:class:`Phase`). The detector first watches for one failed wheel. After the first
 fault the bank is re-based on the decided model (wheel ``j`` at its estimate) and watches every
 other wheel; a second failed wheel leaves fewer than two driven wheels for three degrees of
-freedom and is reported as ``uncontrollable`` so that the controller stops the robot. The first
-wheel's model then stays at its estimate of that moment (:class:`FirstFault`).
+freedom and is reported as ``uncontrollable`` so that the controller stops the robot. A second
+fault must hold the threshold for ``second_fault_confirm_samples`` (1 s) and its wheel must be
+off by more than a calibration error could explain: the lag of an estimated first fault after
+the commands jump, a skid, a hop of the base used to be read as a second failure within a
+second. The first wheel's model then stays at its estimate of that moment (:class:`FirstFault`).
+A decision is withdrawn when the healthy model is back (:mod:`.recovery`): the bank returns to
+watching, status ``recovered``, and the history (:attr:`FaultDetector.events`) keeps both.
 
-**Status** (:class:`.DetectorStatus`): ``healthy`` while no decision is taken, the healthy mode
-is probable and every wheel would show a lock now; ``undetermined`` when one would not (the
-freeze), the robot is at rest, or the healthy mode is no longer probable; ``fault`` and
-``uncontrollable`` after the first and the second decision.
+**Status** (:class:`.DetectorStatus`): ``healthy`` (``recovered`` after a withdrawn decision)
+while no decision is in force, the healthy mode is probable and every wheel would show a lock
+now; ``undetermined`` when one would not (the freeze), the robot is at rest, or the healthy mode
+is no longer probable; ``fault`` and ``uncontrollable`` after the first and the second decision.
+
+**Off the model** (``benchmarks/robustness_quick.py``, kinematic plant with per-wheel radius
+errors up to 5 %, body radius up to 5 %, motor lag up to 150 ms, slip up to 2 %, pose latency
+0-1 steps, 1 % of poses 10 cm off, and the MuJoCo plant): see the figures in the module notes
+of :mod:`.calibration`, :mod:`.robust` and :mod:`.recovery`, and the command lines there.
 """
 
 from __future__ import annotations
@@ -444,9 +464,9 @@ class FaultDetector:
         skip = self._first.slot if self._first is not None else 0
         need = s.confirm_samples if skip == 0 else s.second_fault_confirm_samples
         best, pbest = most_probable_fault(self._probs.log_p, skip)
-        if self._confirm.observe(best, pbest >= s.threshold) < need:
-            return False
-        if skip and self._within_calibration(best):
+        # a second wheel counts only while calibration cannot explain it, every sample
+        above = pbest >= s.threshold and not (skip and self._within_calibration(best))
+        if self._confirm.observe(best, above) < need:
             return False
         self._latch(best, pbest)
         return True

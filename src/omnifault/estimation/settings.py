@@ -21,8 +21,8 @@ class DetectorSettings(BaseModel):
         process noise ``Q = G diag(wheel_std^2) G^T``. ``None``: as handed to the detector.
     speed_error_rel : float
         Relative wheel-speed error of the model [-]: an extra process noise of standard deviation
-        ``speed_error_rel * |omega_i|`` on each wheel, for what the noise model leaves out
-        (wheel radius and body size a few percent off, slip, motor lag).
+        ``speed_error_rel * |omega_i|`` on each wheel, for what the noise model, the calibration
+        and the command-change noise leave out (random slip, roller effects).
     process_noise_floor : float
         Standard deviation [m, rad per sample] added to every pose state of ``Q`` so that the
         filters never become overconfident.
@@ -140,9 +140,9 @@ class DetectorSettings(BaseModel):
     ----------------------------------
     second_fault_confirm_samples : int
         Consecutive samples a second wheel must hold the threshold (longer than
-        ``confirm_samples``: its evidence is against an estimated first fault), in 1..200; nor
-        is it declared while its wheel's estimated speed ``g omega + o`` cannot be told from
-        the command within ``calibration_range`` (and ``offset_snap``, ``snap_sigmas``).
+        ``confirm_samples``: its evidence is against an estimated first fault), in 1..200;
+        a sample counts only while its wheel's estimated speed ``g omega + o`` can be told from
+        the command beyond ``calibration_range`` (and ``offset_snap``, ``snap_sigmas``).
     allow_recovery : bool
         Withdraw a decision when the healthy model regains the threshold (a transient jam):
         status ``recovered``, healthy model restored, the decision kept in the history.
