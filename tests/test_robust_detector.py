@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 from pydantic import ValidationError
+from test_detector import exciting  # wheel speeds that vary in size and sign on every wheel
 
 from omnifault.config import load_scenario
 from omnifault.estimation import DetectorSettings, FaultDetector
@@ -23,15 +24,6 @@ from omnifault.sim import Simulator
 
 P3 = RobotParams()
 DT = 0.1
-
-
-def exciting(t: float) -> np.ndarray:
-    """Wheel speeds that vary in size and sign on every wheel [rad/s]."""
-    return np.array([
-        4 * math.sin(0.5 * t) + 2.5,
-        5 * math.cos(0.3 * t) - 1.0,
-        3.5 * math.sin(0.7 * t + 1.0) + 1.5,
-    ])
 
 
 def drive(

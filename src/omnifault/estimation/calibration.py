@@ -33,9 +33,13 @@ model learns what all hypotheses share.
   ``calibration_prior_std``; an abrupt change is what the fault hypotheses explain in a few
   samples, long before the calibration could follow;
 * *learned only while the bank is confident* (:meth:`Calibration.step`, ``learn``): no other
-  hypothesis more than ``calibration_quiet_log_odds`` above its rest level, the sample not
-  rejected as an outlier, the robot moving, and not within ``calibration_hold_s`` of a decision
-  or recovery; otherwise the gain rows of the parameters are zeroed (the pose is still tracked);
+  hypothesis more than ``calibration_quiet_log_odds`` above its rest level - unless the speed
+  it fits to its wheel is within the calibration band itself (then it is reading the very
+  calibration error the filter is there to learn: freezing on it deadlocked the worst grid cell,
+  whose estimate stopped after 8 s at 5.7 % off and ended in a false alarm after 15 s) - the
+  sample not rejected as an outlier, the robot moving, and not within ``calibration_hold_s`` of
+  a decision or recovery; otherwise the gain rows of the parameters are zeroed (the pose is
+  still tracked);
 * *the decided wheel is frozen* after a decision (its radius and its ``gamma`` cannot be told
   apart).
 """

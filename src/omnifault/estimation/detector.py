@@ -398,7 +398,9 @@ class FaultDetector:
         lp, ref = self._probs.log_p, self._ref
         top = self._log_rest + self.settings.calibration_quiet_log_odds
         for h, x in enumerate(lp):
-            if h != ref and x > top:
+            # a hypothesis gaining evidence freezes the calibration, unless what it fits is a
+            # calibration error itself (its wheel's speed within the calibration band)
+            if h != ref and x > top and (h == 0 or not self._within_calibration(h)):
                 return None
         first = self._first
         if first is None:
