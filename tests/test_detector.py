@@ -201,8 +201,9 @@ def test_double_fault_reported_uncontrollable():
     assert wheels == [1, 3]
     first, second = det.decisions
     assert 5.0 <= first.time_s <= 6.0
-    # a second fault holds the threshold for second_fault_confirm_samples (1 s) first
-    assert 12.0 + 0.1 * det.settings.second_fault_confirm_samples <= second.time_s <= 14.5
+    # a second fault holds the threshold for second_fault_confirm_samples (1 s), each sample
+    # beyond what calibration could explain, against the estimated first fault: 1-3 s
+    assert 12.0 + 0.1 * det.settings.second_fault_confirm_samples <= second.time_s <= 15.0
     assert outs[-1].status == "uncontrollable"
     assert any(o.status == "fault" for o in outs)
     np.testing.assert_allclose(outs[-1].gamma_hat, [0.0, 1.0, 0.0], atol=1e-12)

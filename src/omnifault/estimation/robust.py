@@ -33,10 +33,14 @@ mean speed of a step after a command change ``Delta`` miss the command by about
 ``Delta (tau / dt) (1 - exp(-dt / tau))`` (0.73 ``Delta`` for 150 ms at 10 Hz), decaying by
 ``exp(-dt / tau)`` per step; an acceleration limit does much the same. Rather than a motor model
 with an unknown ``tau`` (``n`` more states and a parameter that is not observable while the
-commands are steady), the wheel-speed variance of a step gets ``(c d_i)^2`` with ``d_i`` the
-last command change of wheel ``i``, decaying with ``motor_lag_s``: large after the jumps that
-follow a decision (where the second-fault false alarms came from), zero in steady driving,
-where the fault evidence is.
+commands are steady), the wheel-speed variance of a step gets ``(c d_i)^2`` with
+``d_i = |Delta u_i| + exp(-dt / motor_lag_s) d_i`` the past command changes of wheel ``i``,
+each decaying with the lag - the bound of the lag's error ``sum_m Delta u_(k-m) c_m``. A ramp
+of ``Delta`` per step then gets about ``2 c Delta`` (its lag error is ``Delta tau / dt``, 1.5
+``Delta`` at 150 ms); the last change alone (measured first) left the hard acceleration after a
+recovered jam unexplained and 7 of 57 jams were decided again within seconds. Large after the
+jumps that follow a decision (where the second-fault false alarms came from), zero in steady
+driving, where the fault evidence is.
 """
 
 from __future__ import annotations
@@ -162,6 +166,7 @@ class CommandChangeNoise:
             return self.var
         change = np.abs(omega - self._last)
         self._last = omega.copy()
-        self._d = np.maximum(change, self.decay * self._d)
+        # the lag's error is the sum of the past changes, each decaying with the lag
+        self._d = change + self.decay * self._d
         self.var = self.base + (self.c * self._d) ** 2
         return self.var

@@ -115,7 +115,7 @@ class DetectorSettings(BaseModel):
     command_change_noise : float
         Wheel-speed error [-] per rad/s of command change (motor lag, acceleration limit): the
         process noise of wheel ``i`` gets ``(command_change_noise * d_i)^2`` where ``d_i`` is
-        the last command change, decaying with ``motor_lag_s``; in [0, 5].
+        the sum of the past command changes, each decaying with ``motor_lag_s``; in [0, 5].
     motor_lag_s : float
         Decay time [s] of that error (the slowest motor lag allowed for), in [0, 2].
 
