@@ -597,7 +597,7 @@ class FaultDetector:
         probs = kind_posterior(x, P, *self._prior_var, s.kind_simplicity_log_odds)
         if self._kinds.observe(probs, hold=self._recovery_under_test()) and self._decisions:
             self._event(slot, str(self._kinds.kind), "kind")
-        return _kind_vectors(x, P, str(self._kinds.kind), self.params.max_wheel_speed)
+        return _kind_vectors(x, P, str(self._kinds.kind), self.params.max_wheel_speed, s)
 
     def _refresh_estimate(self) -> FaultEstimate:
         """The fault vectors and kind of the decided fault(s) now."""
@@ -690,9 +690,13 @@ class FaultDetector:
         )
 
 
-def _kind_vectors(x: FloatArray, P: FloatArray, kind: str, vmax: float) -> tuple[float, float, str]:
+def _kind_vectors(
+    x: FloatArray, P: FloatArray, kind: str, vmax: float, s: DetectorSettings
+) -> tuple[float, float, str]:
     """``(gamma, offset, kind)`` of a wheel of that kind from its filter's ``(g, o)`` estimate:
-    the estimate conditioned on the kind's constraint (:mod:`.kind`)."""
+    the estimate conditioned on the kind's constraint (:mod:`.kind`). A partial wheel whose
+    ``gamma`` cannot be told from ``[0, gamma_snap)`` within ``snap_sigmas`` is handed out as
+    locked (a controller must not count on a wheel that may be dead, as :func:`.classify`)."""
     g, o = float(x[3]), float(x[4])
     pgg, pgo, poo = float(P[3, 3]), float(P[3, 4]), float(P[4, 4])
     if kind == "stuck":
@@ -700,5 +704,8 @@ def _kind_vectors(x: FloatArray, P: FloatArray, kind: str, vmax: float) -> tuple
         return 0.0, min(max(oc, -vmax), vmax), kind
     if kind == "partial":
         gc = g - pgo / poo * o if poo > 0 else g
-        return min(max(gc, 0.0), 1.0), 0.0, kind
+        var = pgg - pgo**2 / poo if poo > 0 else pgg
+        if gc - s.snap_sigmas * math.sqrt(max(var, 0.0)) < s.gamma_snap:
+            return 0.0, 0.0, "locked"
+        return min(gc, 1.0), 0.0, kind
     return 0.0, 0.0, kind
