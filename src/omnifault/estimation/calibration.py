@@ -42,6 +42,25 @@ model learns what all hypotheses share.
   still tracked);
 * *the decided wheel is frozen* after a decision (its radius and its ``gamma`` cannot be told
   apart).
+
+The body radius is observable only while the base turns (it scales the yaw rate): on missions
+that keep the heading it stays near its prior, within its reported uncertainty, and costs
+nothing there either.
+
+Measured
+--------
+``python benchmarks/robustness_quick.py --hours 10 --faults 16 --jams 6`` (fault-aware closed
+loop, 9.3 fault-free hours over 10 cells: nominal; the issue's robot, radius +4 %, body +3 %,
+80 ms lag; the worst corner, radii +5/-5/+5 %, body -5 %, 150 ms lag, 2 % slip, one step of
+latency, 1 % of poses 10 cm off; six cells drawn over those ranges; MuJoCo, radius +3 %, body
+-3 %): 0 false alarms and 0 missions stopped, against 100 false alarms (15 per hour over the
+6.8 hours the robots lasted) and 37 of 120 fault-free missions stopped as uncontrollable with
+the detector this replaces. ``benchmarks/fdi.py --quick`` mismatch sweep without any model-error
+allowance (``speed_error_rel`` 0), radius +3 %, body -3 %: false alarms in 0 of 5 runs, against
+5 of 5 before. The calibration converges to within 1 % of each wheel's radius in two minutes of
+varied driving (``tests/test_robust_detector.py``). Alternatives on five off-model cells, 2
+fault-free hours each (same command with ``--cells issue,worst,grid-0,grid-3,grid-4
+--estimator ...``): see the table in :mod:`omnifault.estimation.robust`.
 """
 
 from __future__ import annotations

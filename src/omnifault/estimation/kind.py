@@ -32,8 +32,17 @@ the probe that goes with ``gamma = 0``, are held until the test decides, :mod:`.
 wheel
 found free-spinning is ``free`` with the probability given by its CUSUM against the decided
 filter. The fault vectors handed to the controller follow the kind: ``(0, 0)`` locked,
-``(0, E[o | g = 0])`` stuck, ``(E[g | o = 0], 0)`` partial.
+``(0, E[o | g = 0])`` stuck, ``(E[g | o = 0], 0)`` partial; a partial wheel whose ``gamma``
+cannot be told from a dead one is handed out as locked.
 
+Measured (``python benchmarks/robustness_quick.py --hours 10 --faults 16 --jams 6``, 152 single
+faults over 10 cells, the kinematic plant's "free" wheel being a locked one): the final kind is
+right in 151 of 152 (median confidence 0.98-1.00 per kind), against 100 of the 130 isolated
+(and 22 faults not isolated) with the snapped estimate of the detector this replaces.
+``benchmarks/fdi.py --quick`` (steady scripted commands): wheel-speed error at the end of the
+stuck runs 0.028 rad/s and of the partial runs 0.021 rad/s, against 0.032 and 0.071 before;
+holding the kind at ``locked`` until stuck or partial reached the switch level (a first version)
+left it at 0.72 rad/s for partial wheels: on steady commands the two never separate.
 """
 
 from __future__ import annotations

@@ -52,6 +52,16 @@ motion is unchanged while the fault lasts; a wheel that turns again moves the ba
 centimetres and a few hundredths of a radian per sample. The varying probe also makes ``gamma``
 and the offset of the decided wheel separately observable (a constant command only shows
 ``gamma omega + o``), which the fault-kind comparison uses (:mod:`.kind`).
+
+Measured (``python benchmarks/robustness_quick.py --hours 10 --faults 16 --jams 6``: 57 jams of
+1 s, a wheel locked at a random time and released, over the 10 cells): 53 decided (4 too short
+and slow to be seen at all), all 53 withdrawn, 50 within 1 s of the release (median 0.58 s,
+p95 1.22 s); one was decided again a few seconds later. The three late ones were first
+decided ``stuck`` and their kind moved before the latched test had evidence. Without the
+latched filter (the healthy probability in the bank alone) 22 of 36; without the "follows its
+command" condition free-spinning wheels were withdrawn and decided again several times per run
+(``tests/test_mujoco_missions.py``). Permanent locked, stuck, partial and free faults: no
+decision withdrawn in 152 runs.
 """
 
 from __future__ import annotations

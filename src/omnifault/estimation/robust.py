@@ -41,6 +41,31 @@ of ``Delta`` per step then gets about ``2 c Delta`` (its lag error is ``Delta ta
 recovered jam unexplained and 7 of 57 jams were decided again within seconds. Large after the
 jumps that follow a decision (where the second-fault false alarms came from), zero in steady
 driving, where the fault evidence is.
+
+Measured
+--------
+``python benchmarks/robustness_quick.py --hours 2 --faults 8 --jams 0 --cells
+issue,worst,grid-0,grid-3,grid-4 --estimator '{...}'``: five off-model cells (lag 80-150 ms,
+radius and body errors up to 5 %, slip, latency, glitches), 2.1 fault-free hours, 40 single
+faults, and 0.2 hours before the onsets of those:
+
+=============================================  =====================  ======  =====  ========
+variant                                        false alarms (pre)     isol.   kind   2nd flt
+=============================================  =====================  ======  =====  ========
+defaults                                       0 (0)                  40/40   40/40  0
+``command_change_noise`` 0                     11 (12)                36/40   21/36  6
+``calibrate`` false                            16 (22)                32/40   28/32  14
+``calibrate`` false, ``speed_error_rel`` 0.05  15 (10)                37/40   35/37  7
+``outlier_gate`` and ``huber_nis`` off         0 (0)                  40/40   40/40  0
+=============================================  =====================  ======  =====  ========
+
+Delay medians 0.45 / 0.43 / 0.91 / 0.53 / 0.44 s. On these cells the cap alone keeps the
+glitches (1 % of the samples, 10 cm) from deciding; the gate is what takes the filters
+through a real jump of the pose (re-localisation, ``tests/test_robust_detector.py``) and
+reports the glitches (``rejected_samples``, 120-370 per hour in the cells with 0.5-1 %
+glitches: about the injected rate). The cap costs the nominal plant one sample where a single
+sample used to decide: ``benchmarks/fdi.py --quick`` locked-wheel delay median 0.255 s (0.251 s
+before), p95 0.340 s (0.340 s).
 """
 
 from __future__ import annotations
