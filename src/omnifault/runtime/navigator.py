@@ -381,6 +381,10 @@ class Navigator:
             self._clock.stopped = False
             u, solver_status, solve_ms, missed, info = self._solve(x_hat, r, gamma, offset,
                                                                    deadline_s)  # fmt: skip
+            if out is not None and self.fault_model == "estimated" and out.probe.size:
+                # the detector's probe on a wheel the model says does not drive: it shows whether
+                # the wheel turns again (a locked, stuck or free wheel ignores it)
+                u = u + out.probe
             status = "done" if done else self._status(gamma, offset)
         self._clock.started = True
         self._sent.append(u)
