@@ -309,26 +309,31 @@ def test_locked_wheel_mission_keeps_the_limit_at_every_step(
     k_dec = int(np.argmax(~working[:, wheel - 1]))
     assert k_dec > 100  # decided after the onset at step 100
     assert du[k_dec, working[k_dec]].max() <= DU + TOL
-    assert np.all(u[k_dec:, wheel - 1] == 0.0)
+    # the failed wheel gets nothing from the plan, only the detector's recovery probe for a
+    # while after the decision (held to the same limit), then nothing
+    assert du[:, wheel - 1].max() <= DU + TOL
+    probe_end = k_dec + int(round(res.mission.estimator.recovery_window_s / res.dt)) + 1
+    assert np.all(u[probe_end:, wheel - 1] == 0.0)
     assert not {"fallback", "failed"} & set(res.solver_status)
 
 
 def test_without_a_limit_the_mission_is_unchanged(simulator: Simulator) -> None:
-    """Commands recorded with the controller before the rate limit existed (the same to the
-    last bit then and now on the development machine)."""
+    """Commands of the built-in obstacle mission without a limit, as recorded: the rate rows are
+    off. (Recorded again when the detector became calibration-aware: its estimates, and so the
+    plans, changed, and it decides the locked wheel at 10.8 s instead of 10.3 s.)"""
     res = simulator.run("paper-obstacles")
     u = res.omega_cmd
-    assert u.shape == (386, 3)
+    assert u.shape == (384, 3)
     recorded = {
         0: [0.5526213380442418, -2.44209664127525, 2.2216955906710334],
-        102: [6.836145009789439, -4.933550158962412, -2.204564593937119],
-        103: [7.1167186694068025, -4.774780502404072, 0.0],
-        250: [5.8516483741366185, -2.9072691532618435, 0.0],
-        385: [3.7658931188465097, -3.6935407982125223, 0.0],
+        102: [6.9899894347800435, -4.953007468932269, -2.5137853993002355],
+        103: [6.688021678205463, -5.142832707851186, -2.244538984148204],
+        250: [5.858121316876461, -2.857355377963442, 0.0],
+        383: [4.234725545493514, -4.056568094640947, 0.0],
     }
     for k, row in recorded.items():
         np.testing.assert_allclose(u[k], row, rtol=1e-9, atol=1e-9)
-    assert float(np.abs(u).sum()) == pytest.approx(4627.897128936727, rel=1e-9)
+    assert float(np.abs(u).sum()) == pytest.approx(4956.501510842399, rel=1e-9)
 
 
 def test_the_simulator_keeps_one_controller_per_limit(simulator: Simulator) -> None:

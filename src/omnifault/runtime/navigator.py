@@ -383,8 +383,9 @@ class Navigator:
                                                                    deadline_s)  # fmt: skip
             if out is not None and self.fault_model == "estimated" and out.probe.size:
                 # the detector's probe on a wheel the model says does not drive: it shows whether
-                # the wheel turns again (a locked, stuck or free wheel ignores it)
-                u = u + out.probe
+                # the wheel turns again (a locked, stuck or free wheel ignores it); the motors'
+                # limits hold for it too
+                u = self._limited(u + out.probe)
             status = "done" if done else self._status(gamma, offset)
         self._clock.started = True
         self._sent.append(u)
@@ -469,6 +470,17 @@ class Navigator:
             return u, info.status, solve_ms, True, info
         p.commands, p.position, p.info = info.planned, 0, info
         return u, info.status, solve_ms, False, info
+
+    def _limited(self, u: FloatArray) -> FloatArray:
+        """``u`` within the wheel-speed bound and, with an acceleration limit, within
+        ``max_wheel_accel * dt`` of the last command sent."""
+        umax = self.params.max_wheel_speed
+        u = np.clip(u, -umax, umax)
+        a = self.params.max_wheel_accel
+        if a is not None:
+            last = self._sent[-1]
+            u = np.clip(u, last - a * self.dt, last + a * self.dt)
+        return u
 
     def _ramp_down(self, elapsed: float) -> FloatArray:
         """The last command moved towards zero at the stop deceleration."""
