@@ -105,3 +105,30 @@ def test_time_must_not_go_back_and_obstacles_and_goals_change_between_steps() ->
     assert nav.reference.n_waypoints == 1
     with pytest.raises(ValueError, match="obstacles\\[0\\]"):
         nav.set_obstacles([(1.0, 2.0, 0.3)])  # type: ignore[list-item]
+
+
+def test_the_detector_predicts_over_the_real_elapsed_time() -> None:
+    """Intervals of 0.05 and 0.15 s in turn: told the real interval the detector tracks the robot
+    and decides nothing; assuming 0.1 s it is off by the speed times 0.05 s every other step."""
+    from omnifault.estimation import FaultDetector
+    from omnifault.model import RobotParams, step_exact
+
+    p = RobotParams()
+    u = np.array([6.0, -6.0, 0.0])  # about 0.35 m/s sideways
+    rng = np.random.default_rng(2)
+    told, assumed = FaultDetector(p, 0.1), FaultDetector(p, 0.1)
+    for det in (told, assumed):
+        det.reset(np.zeros(3))
+    q = np.zeros(3)
+    err_told, err_assumed = [], []
+    for k in range(200):
+        h = 0.05 if k % 2 else 0.15
+        q = step_exact(p, q, u, h)
+        z = q + rng.normal(0.0, 0.01, 3)
+        a = told.step(u, z, dt=h)
+        b = assumed.step(u, z)
+        err_told.append(np.hypot(*(a.x_hat[:2] - q[:2])))
+        err_assumed.append(np.hypot(*(b.x_hat[:2] - q[:2])))
+    assert not told.decisions and np.median(err_told) < 0.01
+    assert np.median(err_assumed) > 1.5 * np.median(err_told)
+    assert told.information_bound_s(1, 5.0) is None  # the bound assumes the nominal interval

@@ -151,6 +151,7 @@ class FilterBank:
         inp["rel"][0] = s.speed_error_rel
         inp["qfloor"][0] = s.process_noise_floor**2
         inp["dt"][0] = dt
+        self._dt_in, self.dt = inp["dt"], float(dt)
         inp["r2"][0] = np.asarray(pose_std) ** 2
         inp["thvar"][0] = self._theta_var
         self._qw = inp["qw"][0]
@@ -172,6 +173,17 @@ class FilterBank:
             slice(at["E"], at["E"] + 3 * H),
             slice(at["S"], at["S"] + 9 * H),
         )
+
+    def set_sample_time(self, dt: float) -> None:
+        """Predict over ``dt`` seconds from now on (the random walks' variances scale with it)."""
+        if dt == self.dt:
+            return
+        ratio = dt / self.dt
+        self._theta_q *= ratio
+        self._free_q *= ratio
+        self._qth *= ratio
+        self._dt_in[0] = dt
+        self.dt = float(dt)
 
     def reset(self, q: FloatArray, Pq: FloatArray) -> None:
         """Every filter at pose ``q`` (3,) with pose covariance ``Pq`` (3, 3), parameters at

@@ -125,6 +125,7 @@ class Calibration:
         inp["qfloor"][0] = s.process_noise_floor**2
         inp["qcal"][0] = s.calibration_walk_std**2 * dt
         inp["dt"][0] = dt
+        self._qcal, self._dt_in, self.dt = inp["qcal"], inp["dt"], float(dt)
         inp["r2"][0] = np.asarray(pose_std) ** 2
         self._Xp, self._Pp = out["Xp"][0], out["Pp"][0].reshape(self.m, self.m)
         self._Xu, self._Pu = out["Xu"][0], out["Pu"][0].reshape(self.m, self.m)
@@ -134,6 +135,13 @@ class Calibration:
         self.cov = np.zeros((n + 1, n + 1))
         self.at_bound = False
         self.learned_steps = 0
+
+    def set_sample_time(self, dt: float) -> None:
+        """Predict over ``dt`` seconds from now on (the parameters' walk scales with it)."""
+        if dt != self.dt:
+            self._qcal[0] *= dt / self.dt
+            self._dt_in[0] = dt
+            self.dt = float(dt)
 
     def reset(self, q: FloatArray, Pq: FloatArray) -> None:
         """Pose ``q`` with covariance ``Pq``; parameters at 1 with the prior covariance."""

@@ -286,6 +286,8 @@ class FaultDetector:
                 raise ValueError("P0 must be symmetric positive semi-definite")
         H = self.H
         self._k = 0
+        self._irregular = False
+        self._set_sample_time(self.dt)  # the nominal interval again
         self._t = 0.0
         self._skipped = 0
         self._frozen_steps = 0
@@ -326,23 +328,32 @@ class FaultDetector:
         """The output of the last step (or of the reset)."""
         return self._last
 
-    def step(self, omega_cmd: ArrayLike, z: ArrayLike | None) -> DetectorOutput:
+    def step(
+        self, omega_cmd: ArrayLike, z: ArrayLike | None, dt: float | None = None
+    ) -> DetectorOutput:
         """Predict every hypothesis with ``omega_cmd``, then update with the pose ``z``.
 
         Parameters
         ----------
         omega_cmd : (n,) array
-            Wheel speeds [rad/s] commanded over the last ``dt``.
+            Wheel speeds [rad/s] commanded over the interval.
         z : (3,) array or None
             Pose ``[x, y, phi]`` measured at the end of that interval; ``None`` or non-finite
             skips the update (counted in :attr:`skipped_updates`).
+        dt : float, optional
+            Length of the interval [s] when it is not the nominal ``dt`` (a robot's irregular
+            sample times): every filter predicts over it. The information bound assumes the
+            nominal sample time and is not given for a run with other intervals.
         """
         w = check_vector("omega_cmd", omega_cmd, self.n)
         zv = measurement_or_none(z)
         bank, ref = self._bank, self._ref
+        h = self.dt if dt is None else check_dt(dt)
+        if h != bank.dt:
+            self._set_sample_time(h)
         self._prepare_filters(w)
         self._k += 1
-        self._t = self._k * self.dt
+        self._t = self._k * self.dt if not self._irregular else self._t + h
         if self._history is not None:
             self._history.append(self._t, w, bank.pose(ref), zv is not None)
         self._w = w
@@ -655,6 +666,13 @@ class FaultDetector:
             raise ValueError(f"slot must be in 0..{self.H - 1}, got {slot}")
         return self._bank.filter_state(slot)
 
+    def _set_sample_time(self, h: float) -> None:
+        if abs(h - self.dt) > 1e-9 * self.dt:
+            self._irregular = True
+        self._bank.set_sample_time(h)
+        self._cal.set_sample_time(h)
+        self._qnoise.set_sample_time(h)
+
     def information_bound_s(
         self,
         true_mode: int,
@@ -681,7 +699,7 @@ class FaultDetector:
             raise ValueError(f"true_mode must be a wheel in 1..{self.n}, got {true_mode}")
         if not math.isfinite(onset_time_s) or onset_time_s < 0:
             raise ValueError(f"onset_time_s must be a finite time >= 0 s, got {onset_time_s}")
-        if self._history is None:
+        if self._history is None or self._irregular:
             return None
         return information_bound(
             self.params, self.dt, self._R, self._history.view(), int(true_mode),

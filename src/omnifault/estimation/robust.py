@@ -174,11 +174,15 @@ class CommandChangeNoise:
 
     def __init__(self, n: int, dt: float, wheel_std: float, settings: DetectorSettings) -> None:
         self.c = settings.command_change_noise
-        lag = settings.motor_lag_s
-        self.decay = math.exp(-dt / lag) if lag > 0 else 0.0
+        self.lag = settings.motor_lag_s
+        self.set_sample_time(dt)
         self.base = wheel_std**2
         self.n = n
         self.reset()
+
+    def set_sample_time(self, dt: float) -> None:
+        """Decay of the lag error over ``dt`` seconds."""
+        self.decay = math.exp(-dt / self.lag) if self.lag > 0 else 0.0
 
     def reset(self) -> None:
         self._last = np.zeros(self.n)

@@ -428,7 +428,10 @@ class Navigator:
         if not self._clock.started:
             self._out = det.output()
         else:
-            self._out = det.step(self._sent[0], z)
+            # the robot's real elapsed time; an interval within 1e-9 s of the nominal one keeps
+            # the nominal (a simulated loop's k * dt clock)
+            h = elapsed if elapsed > 0 and abs(elapsed - self.dt) > 1e-9 else None
+            self._out = det.step(self._sent[0], z, dt=h)
         return np.asarray(self._out.x_hat, dtype=float), self._out
 
     def _fault(self, t: float, out: DetectorOutput | None) -> tuple[FloatArray, FloatArray, bool]:
