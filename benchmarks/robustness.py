@@ -9,8 +9,8 @@ benchmark can be interrupted and resumed, and any row replayed alone with
 Grid. Each run draws one *error profile* (the cell) and, within it, random errors:
 
 * ``nominal``      -- the controller's own model;
-* ``calibration``  -- wheel radii off by U(-5, 5) % each (independent signs), body radius by
-  U(-5, 5) %;
+* ``calibration``  -- wheel radii off by U(-5, 5) % each (independent signs; on MuJoCo each
+  wheel is built with its radius), body radius by U(-5, 5) %;
 * ``actuators``    -- calibration, plus a motor lag U(0, 150) ms, random slip U(0, 2) % and
   directional slip U(0, 2) % (kinematic plant; the MuJoCo plants have their own servo dynamics
   and contact slip);
@@ -70,14 +70,9 @@ def profile(name: str, plant: str) -> tuple[dict[str, Any], dict[str, Any]]:
     """``(set, vary)`` of one error profile on one plant."""
     fixed: dict[str, Any] = {}
     vary: dict[str, Any] = {}
-    if plant == "kinematic":
-        if name != "nominal":
-            fixed["plant.mismatch.wheel_radius_pct"] = [0.0, 0.0, 0.0]
-            vary |= _calibration()
-    elif name != "nominal":
-        # the MuJoCo plants take one radius error for every wheel
-        vary |= {"plant.mismatch.wheel_radius_pct": {"uniform": [-5.0, 5.0]},
-                 "plant.mismatch.body_radius_pct": {"uniform": [-5.0, 5.0]}}
+    if name != "nominal":
+        fixed["plant.mismatch.wheel_radius_pct"] = [0.0, 0.0, 0.0]
+        vary |= _calibration()
     if name in ("actuators", "all") and plant == "kinematic":
         vary |= {"plant.motor_tau": {"uniform": [0.0, 0.15]},
                  "plant.slip.random_pct": {"uniform": [0.0, 2.0]},

@@ -18,7 +18,7 @@ from omnifault.model import (  # noqa: E402
     inverse_kinematics,
     step_exact,
 )
-from omnifault.sim.mujoco_plant import MujocoPlant, MujocoSettings  # noqa: E402
+from omnifault.sim.mujoco_plant import MujocoPlant, MujocoSettings, build_mjcf  # noqa: E402
 
 P = RobotParams()
 
@@ -199,3 +199,33 @@ def test_settings_from_scenario_dict_and_bad_settings_refused():
         plant.step(np.array([1.0, np.nan, 0.0]), 0.0)
     with pytest.raises(ValueError, match="q0"):
         plant.reset(np.array([0.0, np.inf, 0.0]))
+
+
+def test_per_wheel_radii_and_the_motor_acceleration_limit() -> None:
+    """Each wheel built with its own radius (axles at their heights) and the servo reference
+    ramped at the acceleration limit."""
+    from omnifault.model import body_twist
+
+    p = RobotParams()
+    radii = [0.052, 0.0485, 0.051]
+    plant = MujocoPlant(p, FaultSchedule([], 3), 0.1, wheel_radii=radii, max_wheel_accel=20.0)
+    xml = build_mjcf(p, MujocoSettings(), plant.dt / plant.substeps, radii)
+    for r in radii:
+        assert f"{r!r}" in xml
+    plant.reset(np.zeros(3))
+    u = np.array([8.0, -8.0, 0.0])
+    speeds = []
+    for k in range(20):
+        plant.step(u, k * 0.1)
+        speeds.append(plant.last_omega_actual.copy())
+    du = np.abs(np.diff(np.vstack([np.zeros(3), speeds]), axis=0))
+    assert du.max() <= 20.0 * 0.1 + 0.15  # the ramp (and the servo's small lag behind it)
+    assert np.allclose(speeds[-1], u, atol=0.3)
+    # the base moves with the true radii (each wheel's rim speed r_i omega_i)
+    v_true = body_twist(p.scaled(1.0, 1.0), np.asarray(radii) / p.wheel_radius * u)
+    v = plant.body_velocity()
+    assert np.hypot(*(v[:2] - v_true[:2])) < 0.05 * np.hypot(*v_true[:2])
+    with pytest.raises(ValueError, match="wheel_radii"):
+        build_mjcf(p, MujocoSettings(), 0.0025, [0.05, 0.05])
+    with pytest.raises(ValueError, match="max_wheel_accel"):
+        MujocoPlant(p, FaultSchedule([], 3), 0.1, max_wheel_accel=-1.0)

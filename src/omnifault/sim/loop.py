@@ -63,14 +63,15 @@ def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
             raise ScenarioError(
                 f"plant: mujoco needs the 'mujoco' extra (pip install omnifault[mujoco]): {err}"
             ) from None
-        if not uniform or pc.slip.active or pc.motor_tau > 0:
+        if pc.slip.active or pc.motor_tau > 0:
             raise ScenarioError(
-                "plant: mujoco models its own slip and motors: per-wheel radius errors, "
-                "plant.slip and plant.motor_tau apply to the kinematic plant only"
+                "plant: mujoco models its own slip and motor dynamics: plant.slip and "
+                "plant.motor_tau apply to the kinematic plant only"
             )
+        radii = None if uniform else [true_params.wheel_radius * f for f in factors]
         return MujocoPlant(
             true_params, sc.fault_schedule(), sc.dt, settings=pc.mujoco_settings(), rng=rng,
-            wheel_std=sc.noise.wheel_std,
+            wheel_std=sc.noise.wheel_std, wheel_radii=radii, max_wheel_accel=accel,
         )
     return KinematicPlant(
         true_params, sc.fault_schedule(), sc.dt, rng, wheel_std=sc.noise.wheel_std,

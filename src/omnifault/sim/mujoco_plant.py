@@ -199,10 +199,23 @@ def physics_substeps(dt: float, timestep: float) -> int:
     return max(1, int(round(dt / timestep)))
 
 
-def build_mjcf(params: RobotParams, settings: MujocoSettings, timestep: float) -> str:
-    """MJCF text of the base (see the module notes) with physics step ``timestep`` [s]."""
+def build_mjcf(
+    params: RobotParams,
+    settings: MujocoSettings,
+    timestep: float,
+    wheel_radii: ArrayLike | None = None,
+) -> str:
+    """MJCF text of the base (see the module notes) with physics step ``timestep`` [s];
+    ``wheel_radii`` (n,) [m] gives each wheel its own radius (default ``params.wheel_radius``),
+    each axle at its own height above the floor."""
     s = settings
     r, L = params.wheel_radius, params.body_radius
+    radii = (
+        np.full(params.n_wheels, r) if wheel_radii is None
+        else np.asarray(wheel_radii, dtype=float)
+    )  # fmt: skip
+    if radii.shape != (params.n_wheels,) or np.any(radii <= 0) or not np.isfinite(radii).all():
+        raise ValueError(f"wheel_radii must be {params.n_wheels} radii > 0 m")
     if s.chassis_inertia is None:
         m, R, H = s.chassis_mass, L, s.chassis_height
         ixx = m * (3 * R**2 + H**2) / 12.0
@@ -217,9 +230,10 @@ def build_mjcf(params: RobotParams, settings: MujocoSettings, timestep: float) -
     wheels, pairs, acts, eqs = [], [], [], []
     for i, th in enumerate(params.wheel_angles):
         c, sn = math.cos(th), math.sin(th)
-        inner, wheel_pairs = wheel(i, r, s)
+        ri = float(radii[i])
+        inner, wheel_pairs = wheel(i, ri, s)
         wheels.append(
-            f'<body name="wheel{i}" pos="{_vec([L * c, L * sn, 0.0])}" '
+            f'<body name="wheel{i}" pos="{_vec([L * c, L * sn, ri - r])}" '
             f'zaxis="{_vec([-c, -sn, 0.0])}">' + inner + "</body>"
         )
         pairs += wheel_pairs
@@ -378,6 +392,9 @@ class MujocoPlant:
         settings: MujocoSettings | None = None,
         rng: np.random.Generator | None = None,
         wheel_std: float = 0.0,
+        *,
+        wheel_radii: ArrayLike | None = None,
+        max_wheel_accel: float | None = None,
     ) -> None:
         if not isinstance(dt, int | float) or not math.isfinite(dt) or dt <= 0:
             raise ValueError(f"dt must be a finite number > 0 s, got {dt!r}")
@@ -411,7 +428,15 @@ class MujocoPlant:
         self.rng = rng
         self.wheel_std = float(wheel_std)
         self.n_wheels = params.n_wheels
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(params, self.settings, timestep))
+        if max_wheel_accel is not None and not (
+            math.isfinite(max_wheel_accel) and max_wheel_accel > 0
+        ):
+            raise ValueError(f"max_wheel_accel must be > 0 rad/s^2, got {max_wheel_accel!r}")
+        # the servo reference moves at most this much per physics step (None: at once)
+        self._ref_step = None if max_wheel_accel is None else float(max_wheel_accel) * timestep
+        self.model = mujoco.MjModel.from_xml_string(
+            build_mjcf(params, self.settings, timestep, wheel_radii)
+        )
         self.data = mujoco.MjData(self.model)
         m = self.model
         self._wheel_qpos = np.array(
@@ -512,7 +537,8 @@ class MujocoPlant:
     def step(self, omega_cmd: ArrayLike, t: float) -> FloatArray:
         """Hold ``omega_cmd`` [rad/s] for ``dt`` from time ``t``; return the true pose after it.
 
-        Commands are clipped to ``+-max_wheel_speed`` as in the kinematic plant. The returned
+        Commands are clipped to ``+-max_wheel_speed`` as in the kinematic plant; with
+        ``max_wheel_accel`` the servo reference ramps towards them at that rate. The returned
         ``phi`` is continuous (unwrapped).
         """
         cmd = np.asarray(omega_cmd, dtype=float)
@@ -539,8 +565,15 @@ class MujocoPlant:
             ref = self._gain * cmd + self._offset
             if noise is not None:
                 ref = ref + noise * self._driven
-            d.ctrl[self._act] = ref
-            mujoco.mj_step(self.model, d, steps)
+            if self._ref_step is None:
+                d.ctrl[self._act] = ref
+                mujoco.mj_step(self.model, d, steps)
+                continue
+            for _ in range(steps):
+                # the motors' acceleration limit: the servo reference ramps towards the command
+                cur = d.ctrl[self._act]
+                d.ctrl[self._act] = np.clip(ref, cur - self._ref_step, cur + self._ref_step)
+                mujoco.mj_step(self.model, d, 1)
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != bad or not np.all(
             np.isfinite(d.qpos)
         ):
