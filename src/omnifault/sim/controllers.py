@@ -20,7 +20,7 @@ Every variant runs the detector, so false alarms are counted for all of them.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,11 +28,10 @@ from numpy.typing import NDArray
 from omnifault.control import WaypointReference
 from omnifault.estimation import FaultDetector
 from omnifault.runtime import Navigator, Planner
+from omnifault.runtime.navigator import FaultModel
 from omnifault.sim.mission import Mission
 
 FloatArray = NDArray[np.float64]
-
-FaultModel = Literal["estimated", "true", "healthy"]
 
 #: The built-in controllers of the paper's system: name -> fault model.
 CONTROLLERS: dict[str, FaultModel] = {

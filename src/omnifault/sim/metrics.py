@@ -123,7 +123,7 @@ def solver_metrics(
     dropped: ArrayLike = (),
 ) -> SolverMetrics:
     """Solve-time statistics of the steps whose planner ran (not ``done``/``uncontrollable``
-    /``skipped``/``scripted``) and the obstacle counts per step."""
+    /``skipped``/``scripted``/``stopped`` by the watchdog) and the obstacle counts per step."""
     c = np.asarray(considered, dtype=np.int64)
     d = np.asarray(dropped, dtype=np.int64)
     obstacles = {
@@ -131,7 +131,7 @@ def solver_metrics(
         "obstacles_dropped_steps": int(np.count_nonzero(d)),
     }
     ms = np.asarray(solve_ms, dtype=float)
-    idle = ("skipped", "uncontrollable", "done", "scripted")
+    idle = ("skipped", "uncontrollable", "done", "scripted", "stopped")
     ran = np.array([s not in idle for s in statuses], dtype=bool)
     ms = ms[ran] if ran.size else ms[:0]
     failures = sum(s == "failed" for s in statuses)
