@@ -25,7 +25,14 @@ from omnifault.model.kinematics import (
     world_to_body,
     wrap_angle,
 )
-from omnifault.model.obstacles import Obstacle, clearance, min_clearance
+from omnifault.model.obstacles import (
+    Obstacle,
+    ObstacleForecast,
+    clearance,
+    clearance_at,
+    min_clearance,
+    obstacle_positions,
+)
 
 __all__ = [
     "CasadiKinematics",
@@ -33,18 +40,21 @@ __all__ = [
     "FaultKind",
     "FaultSchedule",
     "Obstacle",
+    "ObstacleForecast",
     "RobotParams",
     "actual_wheel_speeds",
     "body_to_world",
     "body_twist",
     "casadi_kinematics",
     "clearance",
+    "clearance_at",
     "fault_vectors",
     "forward_kinematics",
     "inverse_kinematics",
     "locked_gamma",
     "min_clearance",
     "mode_gamma",
+    "obstacle_positions",
     "rotation",
     "se2_exp",
     "step_exact",
