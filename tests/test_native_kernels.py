@@ -462,7 +462,8 @@ def c_rows(
     obs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``G (R, nz), cv (R,), rmask (R,)`` of ``omf_test_rows`` at ``(X, U)``; obstacle slots
-    at ``obs`` (M, 3) all enabled, or all disabled when None."""
+    at ``obs`` (M, 3) at every stage or (N+1, M, 3) per stage, all enabled, or all disabled
+    when None."""
     N, nu, M = U.shape[0], clib.nu, clib.M
     iopt = np.zeros(len(IntOption), dtype=np.int32)
     iopt[IntOption.N], iopt[IntOption.NU], iopt[IntOption.M] = N, nu, M
@@ -472,7 +473,9 @@ def c_rows(
     dopt[RealOption.RW], dopt[RealOption.RDW] = 1e-3, 1e-2
     ref, qw = np.zeros((N + 1, 3)), np.ones((N + 1, 3))
     gamma, offset = np.ones(nu), np.zeros(nu)
-    o = np.full((max(M, 1), 3), 1e4) if obs is None else np.ascontiguousarray(obs, dtype=float)
+    o = np.full((N + 1, max(M, 1), 3), 1e4)
+    if obs is not None:
+        o[:] = obs
     on = np.full(max(M, 1), 0 if obs is None else 1, dtype=np.int32)
     fx = np.ascontiguousarray(fixed, dtype=np.int32)
     term = np.zeros(3)
@@ -543,10 +546,11 @@ def solver_rows_qp(clib: Lib, rng: np.random.Generator, N: int) -> QP:
     X, U = random_trajectory(clib, rng, N)
     fixed = np.zeros(clib.nu, dtype=np.int32)
     fixed[-1] = 1
-    obs = np.column_stack([
-        X[rng.integers(0, N + 1, clib.M), 0] + 0.1, X[rng.integers(0, N + 1, clib.M), 1],
-        np.full(clib.M, 0.5),
-    ]) if clib.M else None  # fmt: skip
+    obs = None
+    if clib.M:  # moving slots: near the path at every stage, their radii growing
+        near = rng.integers(0, N + 1, (N + 1, clib.M))
+        obs = np.stack([X[near, 0] + 0.1, X[near, 1], 0.5 + 0.01 * np.arange(N + 1)[:, None]
+                        + np.zeros((1, clib.M))], axis=2)  # fmt: skip
     G, cv, mask = c_rows(clib, X, U, fixed, True, 2.5, obs)
     qp = random_qp(clib, rng, N, soft=False)
     qp.G, qp.cv, qp.mask = G, cv, mask
@@ -585,3 +589,40 @@ def test_dense_reference_sees_the_state_part_of_a_rate_row(clib: Lib) -> None:
     qp.G[i, NQ] = 0.0
     d = dense_ipm_iteration(clib, qp, 0.995)
     assert rel_err(c["ddz"], d["ddz"]) > 1e-6
+
+
+def test_obstacle_rows_take_the_slots_of_their_stage(clib: Lib) -> None:
+    """Per-stage obstacle parameters reach the rows of their stage: with slot m of stage k at
+    ``o_km`` and radius ``R_km`` (each stage different), the soft row of stage k >= 1 is
+    ``|p_k - o_km| - R_km`` with the unit gradient of the distance on the position, stage 0
+    has none, and the terminal rows use stage N's slots; checked against the values by hand."""
+    if not clib.M:
+        pytest.skip("no obstacle slots")
+    N, M, nx, ns = 4, clib.M, clib.nx, clib.ns
+    rng = np.random.default_rng(5)
+    X, U = random_trajectory(clib, rng, N)
+    obs = np.empty((N + 1, M, 3))
+    for k in range(N + 1):
+        for m in range(M):
+            obs[k, m] = (0.3 * k - 0.2 * m, 0.1 * m - 0.25 * k, 0.2 + 0.05 * k + 0.01 * m)
+    fixed = np.zeros(clib.nu, dtype=np.int32)
+    G, cv, mask = c_rows(clib, X, U, fixed, False, 1.0, obs)
+    for k in range(N + 1):
+        for m in range(M):
+            i = k * ns + 2 * clib.nu + m if k < N else N * ns + m
+            d = X[k, :2] - obs[k, m, :2]
+            dist = float(np.hypot(*d))
+            if k == 0:
+                assert mask[i] == 0
+                continue
+            assert mask[i] == 2
+            assert cv[i] == pytest.approx(dist - obs[k, m, 2], abs=1e-9)
+            np.testing.assert_allclose(G[i, :2], d / dist, atol=1e-9)
+            assert not G[i, 2:nx].any()
+    # the same slots at every stage give the rows of stage 1 everywhere (the static case)
+    G1, cv1, _ = c_rows(clib, X, U, fixed, False, 1.0, obs[1])
+    for k in range(1, N):
+        i = k * ns + 2 * clib.nu
+        d = X[k, :2] - obs[1, :, :2]
+        np.testing.assert_allclose(cv1[i : i + M], np.hypot(d[:, 0], d[:, 1]) - obs[1, :, 2],
+                                   atol=1e-9)  # fmt: skip

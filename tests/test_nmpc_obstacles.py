@@ -82,7 +82,8 @@ def test_obstacles_beyond_the_slots_are_reported() -> None:
     b = mpc.backend.buffers
     assert b.obs_on.sum() == 4
     # the four nearest the robot (no plan yet): the first four of the ring
-    assert sorted(b.obs[:, 0].round(6).tolist()) == sorted(
+    assert (b.obs == b.obs[0]).all()  # static obstacles: the same slots at every stage
+    assert sorted(b.obs[0, :, 0].round(6).tolist()) == sorted(
         [round(o.x, 6) for o in ring[:4]]
     )
 

@@ -32,8 +32,10 @@ class SolverBuffers:
         Reference poses and diagonal tracking weights per stage (last row: terminal).
     gamma, offset : ndarray, shape (nu,)
         Wheel effectiveness and stuck-wheel speeds [rad/s] of the model.
-    obs : ndarray, shape (max(M, 1), 3)
-        Obstacle slots ``[x, y, inflated radius]`` [m]; ``obs_on`` (int32) enables a slot.
+    obs : ndarray, shape (N+1, max(M, 1), 3)
+        Obstacle slots ``[x, y, inflated radius]`` [m] of each stage ``k = 0..N`` (where a
+        moving obstacle is predicted at ``t + k dt``; a static one the same at every stage);
+        ``obs_on`` (int32, per slot) enables a slot at every stage.
     fixed : ndarray of int32, shape (nu,)
         1 for a failed wheel (its command is fixed to zero).
     term : ndarray, shape (3,)
@@ -71,7 +73,7 @@ class SolverBuffers:
             qw=np.zeros((N + 1, 3)),
             gamma=np.ones(nu),
             offset=np.zeros(nu),
-            obs=np.zeros((max(M, 1), 3)),
+            obs=np.zeros((N + 1, max(M, 1), 3)),
             obs_on=np.zeros(max(M, 1), dtype=np.int32),
             fixed=np.zeros(nu, dtype=np.int32),
             term=np.zeros(3),

@@ -126,7 +126,7 @@ class IpoptBackend:
                 b.qw.ravel(),
                 b.gamma,
                 b.offset,
-                b.obs[: b.M].ravel(),
+                b.obs[:, : b.M].ravel(),
                 [s.dt, s.input_weight, s.input_rate_weight],
                 b.term,
                 [s.slack_weight],

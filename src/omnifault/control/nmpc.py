@@ -30,6 +30,9 @@ from omnifault.control.codes import Info, SolverStatus
 from omnifault.control.ipopt_backend import IpoptBackend
 from omnifault.control.obstacle_slots import (
     assign_slots,
+    horizon_plan_distances,
+    horizon_reach_gaps,
+    nearest_first,
     select_obstacles,
     top_speed_per_wheel_speed,
 )
@@ -46,7 +49,7 @@ from omnifault.control.reference import shape_around_obstacles
 from omnifault.control.settings import NMPCSettings
 from omnifault.control.sqp_backend import SqpBackend
 from omnifault.control.weights import is_degraded, tracking_weights
-from omnifault.model import Obstacle, RobotParams, step_exact
+from omnifault.model import Obstacle, ObstacleForecast, RobotParams, step_exact
 from omnifault.model.validation import check_gamma, check_nonnegative, check_vector
 
 FloatArray = NDArray[np.float64]
@@ -98,6 +101,9 @@ class NMPC:
     ('converged', (3,))
     """
 
+    #: obstacle in each compiled slot (static ones first, then the forecast's; -1: empty)
+    _slot_ids: NDArray[np.intp]
+
     def __init__(
         self,
         params: RobotParams,
@@ -129,7 +135,9 @@ class NMPC:
         self._zero = np.zeros(self.n)
         self._zero.setflags(write=False)
         self._speed_per_wheel_speed = top_speed_per_wheel_speed(params)
+        self._forecast: ObstacleForecast | None = None
         self._set_obstacle_arrays([])
+        self._set_forecast_arrays(None)
         self.reset()
 
     def _build_backend(self, factory: BackendFactory | None) -> Backend:
@@ -188,8 +196,9 @@ class NMPC:
         self._clear_side_memory()
 
     def _clear_side_memory(self) -> None:
-        """Detour sides of the reference shaping, per obstacle of the full list."""
-        m = max(len(self._obstacles), 1)
+        """Detour sides of the reference shaping, per obstacle of the full list (the static
+        ones, then the moving ones of the forecast)."""
+        m = max(len(self._obstacles) + self._n_moving, 1)
         self._sides = np.zeros(m, dtype=np.int8)
         self._side_dirs = np.zeros((m, 2))
 
@@ -202,10 +211,13 @@ class NMPC:
         :mod:`omnifault.control.obstacle_slots`) and :class:`StepInfo` reports how many were
         considered and how many within reach were dropped.
 
+        Moving obstacles are not set here: their predictions over the horizon are given
+        before each step with :meth:`set_obstacle_forecast`.
+
         Raises
         ------
         ValueError
-            An element is not an :class:`Obstacle`.
+            An element is not an :class:`Obstacle`, or it moves.
         """
         obstacles = list(obstacles)
         for i, o in enumerate(obstacles):
@@ -213,11 +225,68 @@ class NMPC:
                 raise ValueError(
                     f"obstacles[{i}] must be an omnifault.model.Obstacle, got {type(o).__name__}"
                 )
+            if o.moving:
+                raise ValueError(
+                    f"obstacles[{i}] moves: give its predicted positions over the horizon with "
+                    "set_obstacle_forecast (omnifault.estimation.ObstacleTracker makes them)"
+                )
         self._set_obstacle_arrays(obstacles)
+        self._set_forecast_arrays(None)
         self._clear_side_memory()
         if len(obstacles) <= self.settings.max_obstacles:  # each in its own slot, for good
             self._slot_ids[: len(obstacles)] = np.arange(len(obstacles))
         self._write_slots(self.backend.buffers, self._slot_ids)
+
+    def set_obstacle_forecast(self, forecast: ObstacleForecast | None) -> None:
+        """The moving obstacles for the next :meth:`make_step`: their predicted centres and
+        position uncertainty at every stage (``None``: none).
+
+        A moving obstacle's constraint at stage ``k`` is its predicted disc then, its radius
+        grown by the footprint, ``obstacle_margin`` and ``obstacle_uncertainty_scale``
+        standard deviations of the prediction (at most ``obstacle_growth_max``). The moving
+        obstacles share the compiled slots with the static ones, chosen by where they will be
+        over the horizon. A forecast of another number of obstacles than the one before
+        starts their slots and detour sides afresh.
+
+        Raises
+        ------
+        ValueError
+            Not an :class:`ObstacleForecast`, or not of ``N + 1`` stages.
+        """
+        if forecast is not None:
+            if not isinstance(forecast, ObstacleForecast):
+                raise ValueError(
+                    f"forecast must be an omnifault.model.ObstacleForecast or None, got "
+                    f"{type(forecast).__name__}"
+                )
+            if forecast.stages != self.N + 1:
+                raise ValueError(
+                    f"forecast has {forecast.stages} stages; the horizon needs N + 1 = "
+                    f"{self.N + 1}"
+                )
+        before = self._n_moving
+        self._set_forecast_arrays(forecast)
+        if self._n_moving != before:
+            self._slot_ids = np.where(self._slot_ids < len(self._obstacles), self._slot_ids, -1)
+            self._clear_side_memory()
+            self._write_slots(self.backend.buffers, self._slot_ids)
+
+    def _set_forecast_arrays(self, forecast: ObstacleForecast | None) -> None:
+        s = self.settings
+        self._forecast = forecast
+        if forecast is None or forecast.count == 0:
+            self._n_moving = 0
+            self._mv_centres = np.zeros((0, self.N + 1, 2))
+            self._mv_radii = np.zeros((0, self.N + 1))
+            self._mv_velocities = np.zeros((0, 2))
+            return
+        growth = np.minimum(s.obstacle_uncertainty_scale * forecast.sigma, s.obstacle_growth_max)
+        inflate = self.footprint_radius + s.obstacle_margin
+        self._n_moving = forecast.count
+        self._mv_centres = forecast.centres
+        self._mv_radii = forecast.radii[:, None] + inflate + growth
+        span = self.N * self.dt
+        self._mv_velocities = (forecast.centres[:, -1] - forecast.centres[:, 0]) / span
 
     def _set_obstacle_arrays(self, obstacles: list[Obstacle]) -> None:
         inflate = self.footprint_radius + self.settings.obstacle_margin
@@ -227,13 +296,26 @@ class NMPC:
         self._slot_ids = np.full(self.settings.max_obstacles, -1, dtype=np.intp)
 
     def _write_slots(self, buf: SolverBuffers, ids: NDArray[np.intp]) -> None:
-        """Slot ``i`` holds obstacle ``ids[i]`` (``-1``: disabled, far away)."""
+        """Slot ``i`` holds obstacle ``ids[i]`` at every stage (``-1``: disabled, far away;
+        from ``len(self.obstacles)`` on: the moving obstacles of the forecast)."""
         buf.obs[:] = (_FAR, _FAR, 0.0)
         buf.obs_on[:] = 0
+        n_static = len(self._obstacles)
         for slot, j in enumerate(ids):
-            if j >= 0:
-                buf.obs[slot] = (self._centres[j, 0], self._centres[j, 1], self._radii[j])
-                buf.obs_on[slot] = 1
+            if j < 0:
+                continue
+            if j < n_static:
+                buf.obs[:, slot] = (self._centres[j, 0], self._centres[j, 1], self._radii[j])
+            else:
+                buf.obs[:, slot, :2] = self._mv_centres[j - n_static]
+                buf.obs[:, slot, 2] = self._mv_radii[j - n_static]
+            buf.obs_on[slot] = 1
+
+    def _step_reach(self, offset: FloatArray) -> float:
+        """How far the robot may move in one stage [m]: ``dt`` times the top speed (wheel
+        bound plus the largest stuck offset)."""
+        wheel = self.params.max_wheel_speed + float(np.max(np.abs(offset), initial=0.0))
+        return self.dt * self._speed_per_wheel_speed * wheel
 
     def _reach(self, offset: FloatArray) -> float:
         """Gap to an inflated obstacle below which the robot may touch it within the horizon
@@ -249,26 +331,58 @@ class NMPC:
         reach; every obstacle when they all fit."""
         n_obs = len(self._obstacles)
         k = self.settings.max_obstacles
+        if self._n_moving:
+            return self._choose_with_moving(xv, offset, guide_xy)
         if n_obs <= k:
             return self._slot_ids[:n_obs], 0
         return select_obstacles(self._centres, self._radii, xv[:2], self._reach(offset), k,
                                 guide_xy)  # fmt: skip
 
+    def _choose_with_moving(
+        self, xv: FloatArray, offset: FloatArray, guide_xy: FloatArray | None
+    ) -> tuple[NDArray[np.intp], int]:
+        """Static and moving obstacles together (indices: static first): the moving ones
+        where they are predicted over the horizon (:func:`horizon_reach_gaps`)."""
+        n_static = len(self._obstacles)
+        k = self.settings.max_obstacles
+        if n_static + self._n_moving <= k:
+            return np.arange(n_static + self._n_moving), 0
+        step = self._step_reach(offset)
+        p = xv[:2]
+        gap_s = np.hypot(self._centres[:, 0] - p[0], self._centres[:, 1] - p[1]) - self._radii
+        gap_m = horizon_reach_gaps(self._mv_centres, self._mv_radii, p, step)
+        reach_gap = np.concatenate([gap_s - self.N * step, gap_m])
+        near = np.flatnonzero(reach_gap < self.settings.obstacle_reach_margin)
+        if near.size <= k:
+            return near, int(near.size)
+        if guide_xy is not None and len(guide_xy):
+            rel = self._centres[:, None, :] - guide_xy[None, :, :]
+            key_s = np.sqrt((rel**2).sum(axis=2)).min(axis=1) - self._radii
+            key_m = horizon_plan_distances(self._mv_centres, self._mv_radii, guide_xy)
+        else:
+            key_s = gap_s
+            d = np.hypot(self._mv_centres[..., 0] - p[0], self._mv_centres[..., 1] - p[1])
+            key_m = (d - self._mv_radii).min(axis=1)
+        key = np.concatenate([key_s, key_m])
+        return nearest_first(near, key[near], k), int(near.size)
+
     def _fill_slots(self, xv: FloatArray, offset: FloatArray) -> tuple[NDArray[np.intp], int]:
-        """Choose this step's obstacles and write the slots that changed. Returns the chosen
+        """Choose this step's obstacles and write the slots that changed (with moving
+        obstacles: every slot, their predictions change at each step). Returns the chosen
         (ascending indices) and the number dropped (within reach, no slot)."""
         guide = self.backend.buffers.X[:, :2] if self._has_solution else None
         chosen, n_reach = self._choose_obstacles(xv, offset, guide)
-        if len(self._obstacles) <= self.settings.max_obstacles:
+        n_all = len(self._obstacles) + self._n_moving
+        if not self._n_moving and n_all <= self.settings.max_obstacles:
             return chosen, 0
         ids = assign_slots(self._slot_ids, chosen)
-        if not np.array_equal(ids, self._slot_ids):
+        if self._n_moving or not np.array_equal(ids, self._slot_ids):
             self._slot_ids = ids
             self._write_slots(self.backend.buffers, ids)
-        unchosen = np.ones(len(self._obstacles), dtype=bool)
+        unchosen = np.ones(n_all, dtype=bool)
         unchosen[chosen] = False
-        self._sides[unchosen] = 0  # out of the way: a fresh side when it comes back
-        return chosen, n_reach - chosen.size
+        self._sides[:n_all][unchosen] = 0  # out of the way: a fresh side when it comes back
+        return chosen, max(n_reach - chosen.size, 0)
 
     # --- one step -----------------------------------------------------------------------
     def _reference(self, ref: ArrayLike) -> FloatArray:
@@ -369,6 +483,8 @@ class NMPC:
         b = self.backend.buffers
         guide = b.X[:, :2] if self._has_solution else None
         clearance = self.settings.reference_clearance
+        if self._n_moving:
+            return self._shape_with_moving(r, xv, chosen, guide, clearance)
         k = chosen.size
         if k == len(self._obstacles):  # all of them: the memory arrays themselves
             return shape_around_obstacles(
@@ -379,6 +495,31 @@ class NMPC:
         out = shape_around_obstacles(
             r, self._centres[chosen], self._radii[chosen], sides, xv[:2], guide, dirs,
             clearance=clearance,
+        )  # fmt: skip
+        self._sides[chosen], self._side_dirs[chosen] = sides, dirs
+        return out
+
+    def _shape_with_moving(
+        self, r: FloatArray, xv: FloatArray, chosen: NDArray[np.intp],
+        guide: FloatArray | None, clearance: float,
+    ) -> FloatArray:  # fmt: skip
+        """The shaping around static and moving obstacles: every reference point keeps clear
+        of each obstacle where it is predicted at that point's stage."""
+        n_static = len(self._obstacles)
+        stages = self.N + 1
+        centres = np.empty((chosen.size, stages, 2))
+        radii = np.empty((chosen.size, stages))
+        vel = np.zeros((chosen.size, 2))
+        st = chosen < n_static
+        centres[st] = self._centres[chosen[st], None, :]
+        radii[st] = self._radii[chosen[st], None]
+        mv = chosen[~st] - n_static
+        centres[~st] = self._mv_centres[mv]
+        radii[~st] = self._mv_radii[mv]
+        vel[~st] = self._mv_velocities[mv]
+        sides, dirs = self._sides[chosen], self._side_dirs[chosen]
+        out = shape_around_obstacles(
+            r, centres, radii, sides, xv[:2], guide, dirs, clearance=clearance, velocities=vel,
         )  # fmt: skip
         self._sides[chosen], self._side_dirs[chosen] = sides, dirs
         return out
@@ -652,7 +793,7 @@ class NMPC:
             X[k + 1, :3] = step_exact(self.params, X[k, :3], Ua[k], self.dt, g, o)
             X[k + 1, 3:] = Ua[k]
         buf.U[:] = Ua
-        if len(self._obstacles) > self.settings.max_obstacles:
+        if self._n_moving or len(self._obstacles) > self.settings.max_obstacles:
             chosen, _ = self._choose_obstacles(xv, o, X[:, :2])
             ids = np.full(self.settings.max_obstacles, -1, dtype=np.intp)
             ids[: chosen.size] = chosen

@@ -7,6 +7,12 @@ obstacle is *within reach* when the gap between the robot and its inflated disc 
 than ``K`` are within reach, the ``K`` closest to the previous plan (or to the robot when
 there is none) are kept. Obstacles keep their slot from step to step while they stay
 chosen, so the warm-started duals of a slot keep belonging to the same obstacle.
+
+A moving obstacle counts where it is predicted over the horizon, stage by stage: it is within
+reach when at some stage ``k`` the gap to its predicted disc is below ``k dt v_top + margin``
+(the robot can be there then), and its distance to the previous plan is measured between
+positions at the same time (:func:`horizon_reach_gaps`, :func:`horizon_plan_distances`). For a
+static obstacle the first is the rule above.
 """
 
 from __future__ import annotations
@@ -72,8 +78,56 @@ def select_obstacles(
         key = np.sqrt((rel**2).sum(axis=2)).min(axis=1) - radii[near]
     else:
         key = gap[near]
+    return nearest_first(near, key, slots), int(near.size)
+
+
+def nearest_first(near: IndexArray, key: FloatArray, slots: int) -> IndexArray:
+    """The ``slots`` entries of ``near`` with the smallest ``key`` (ties: first), ascending."""
     chosen = near[np.argsort(key, kind="stable")[:slots]]
-    return np.sort(chosen), int(near.size)
+    return np.sort(chosen)
+
+
+def horizon_reach_gaps(
+    centres: FloatArray, radii: FloatArray, robot_xy: FloatArray, step_reach: float
+) -> FloatArray:
+    """Smallest gap over the stages between where the robot may be and each predicted disc.
+
+    Parameters
+    ----------
+    centres : ndarray, shape (M, N+1, 2)
+        Predicted centres at the stages ``k = 0..N`` [m].
+    radii : ndarray, shape (M, N+1)
+        Inflated radii per stage [m].
+    robot_xy : ndarray, shape (2,)
+        Robot position now [m].
+    step_reach : float
+        How far the robot can move in one stage, ``dt v_top`` [m].
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        ``min_k |c_k - p| - R_k - k step_reach`` [m]: below the reach margin, the obstacle is
+        within reach. For a disc that does not move it is the gap minus ``N step_reach``.
+
+    >>> c = np.array([[[3.0, 0.0], [2.0, 0.0], [1.0, 0.0]]])   # coming at 10 m per stage
+    >>> horizon_reach_gaps(c, np.full((1, 3), 0.5), np.zeros(2), 0.1).round(3).tolist()
+    [0.3]
+    """
+    d = np.hypot(centres[..., 0] - robot_xy[0], centres[..., 1] - robot_xy[1]) - radii
+    k = np.arange(centres.shape[1])
+    return (d - step_reach * k).min(axis=1)
+
+
+def horizon_plan_distances(
+    centres: FloatArray, radii: FloatArray, guide_xy: FloatArray
+) -> FloatArray:
+    """Smallest distance ``(M,)`` [m] between the previous plan and each predicted disc, at the
+    same times: the plan's pose ``k + 1`` (planned one step ago) against stage ``k``."""
+    n = min(centres.shape[1], guide_xy.shape[0] - 1)
+    if n <= 0:
+        return np.full(centres.shape[0], np.inf)
+    rel = centres[:, :n, :] - guide_xy[None, 1 : n + 1, :]
+    return (np.hypot(rel[..., 0], rel[..., 1]) - radii[:, :n]).min(axis=1)
 
 
 def assign_slots(previous: IndexArray, chosen: IndexArray) -> IndexArray:

@@ -13,7 +13,9 @@ previous wheel command, for the input-rate penalty) and the input ``u_k`` (wheel
   no 2 pi jumps; ``sin^2 e + (1 - cos e)^2 = 4 sin^2(e/2)``), ``sqrt(R) u``,
   ``sqrt(R_delta) (u - v)``;
 * obstacle functions ``c_m(x) = |p - o_m| - R_m`` (``R_m`` inflated by footprint and margin),
-  soft: ``c_m >= -s``, ``s >= 0`` with the exact L1 penalty ``slack_weight * s``;
+  soft: ``c_m >= -s``, ``s >= 0`` with the exact L1 penalty ``slack_weight * s``; the slots
+  ``o_m, R_m`` are parameters of each stage (a moving obstacle's prediction at the stage's
+  time, its radius grown with the prediction's uncertainty);
 * hard bounds ``|u_k| <= max_wheel_speed`` and, when ``params.max_wheel_accel`` is set, the
   wheel-rate limit ``|u_k - u_{k-1}| <= max_wheel_accel * dt`` (``u_{-1} = v_0``, the command
   applied last; ``u_{k-1} = v_k`` along the dynamics, so it is a row of stage ``k`` alone),
@@ -44,7 +46,7 @@ class OCPFunctions:
 
     ``stage(x, u, ref, qw, gamma, offset, obs, dt, rw, rdw) -> (f, A, B, r, Jx, Ju, c, Cx)``
     and ``terminal(x, ref, qw, obs, term) -> (r, Jx, c, Cx)``; ``obs`` is ``[ox, oy, R]`` per
-    slot (column-major 3 x M), ``term = [cx, cy, radius]``.
+    slot (column-major 3 x M) of that stage, ``term = [cx, cy, radius]``.
     """
 
     params: RobotParams
@@ -184,8 +186,9 @@ def build_nlp(
     Returns the ``nlpsol`` problem dict, its layout, ``cost(w, p) -> J`` and the Gauss-Newton
     Hessian of the Lagrangian ``hess_lag(w, p, lam_f, lam_g) -> lam_f * 2 J_r^T J_r`` (for
     SQP solvers; ``J_r`` is the Jacobian of the least-squares residuals).
-    Parameters ``p = [x0 (nx), ref (3(N+1)), qw (3(N+1)), gamma, offset, obs (3M), dt, rw,
-    rdw, term (3), rho]``.
+    Parameters ``p = [x0 (nx), ref (3(N+1)), qw (3(N+1)), gamma, offset, obs (3M(N+1)), dt,
+    rw, rdw, term (3), rho]``; ``obs`` holds the slots of stage ``k = 0..N`` one after the
+    other (:attr:`SolverBuffers.obs` raveled).
     """
     nx, nu, m = fns.nx, fns.nu, fns.max_obstacles
     n_soft = N * m + 1  # soft rows: obstacles at x_1..x_N, then the terminal set
@@ -197,25 +200,30 @@ def build_nlp(
     qw = ca.SX.sym("qw", 3, N + 1)
     gamma = ca.SX.sym("gamma", nu)
     offset = ca.SX.sym("offset", nu)
-    obs = ca.SX.sym("obs", 3, m)
+    obs = ca.SX.sym("obs", 3, m * (N + 1))  # stage k: columns k m .. (k + 1) m - 1
     dt = ca.SX.sym("dt")
     rw = ca.SX.sym("rw")
     rdw = ca.SX.sym("rdw")
     term = ca.SX.sym("term", 3)
     rho = ca.SX.sym("rho")
+
+    def obs_of(k: int) -> ca.SX:
+        return obs[:, k * m : (k + 1) * m]
+
     J: ca.SX = ca.SX(0)
     residuals = []
     g = [X[:, 0] - x0]
     soft = []
     for k in range(N):
-        out = fns.stage(X[:, k], U[:, k], ref[:, k], qw[:, k], gamma, offset, obs, dt, rw, rdw)
+        out = fns.stage(X[:, k], U[:, k], ref[:, k], qw[:, k], gamma, offset, obs_of(k), dt, rw,
+                        rdw)  # fmt: skip
         f, r, c = out[0], out[3], out[6]
         J += ca.dot(r, r)
         residuals.append(r)
         g.append(f - X[:, k + 1])
         if k >= 1 and m:
             soft.append(c)
-    outT = fns.terminal(X[:, N], ref[:, N], qw[:, N], obs, term)
+    outT = fns.terminal(X[:, N], ref[:, N], qw[:, N], obs_of(N), term)
     J += ca.dot(outT[0], outT[0])
     residuals.append(outT[0])
     soft.append(outT[2])
@@ -272,10 +280,9 @@ def evaluate_trajectory(
     viol = 0.0
     gap = 0.0
     on = buf.obs_on[:m].astype(bool)
-    obs = buf.obs[:m].T
     for k in range(N):
         out = fns.stage(
-            buf.X[k], buf.U[k], buf.ref[k], buf.qw[k], buf.gamma, buf.offset, obs,
+            buf.X[k], buf.U[k], buf.ref[k], buf.qw[k], buf.gamma, buf.offset, buf.obs[k, :m].T,
             settings.dt, settings.input_weight, settings.input_rate_weight,
         )  # fmt: skip
         f = np.asarray(out[0]).ravel()
@@ -287,7 +294,7 @@ def evaluate_trajectory(
             v = np.maximum(0.0, -c[on])
             J += settings.slack_weight * float(v.sum())
             viol = max(viol, float(v.max(initial=0.0)))
-    out = fns.terminal(buf.X[N], buf.ref[N], buf.qw[N], obs, buf.term)
+    out = fns.terminal(buf.X[N], buf.ref[N], buf.qw[N], buf.obs[N, :m].T, buf.term)
     r = np.asarray(out[0]).ravel()
     c = np.asarray(out[2]).ravel()
     J += float(r @ r)

@@ -153,18 +153,24 @@ class WaypointReference:
 
 _COS_TURN = math.cos(math.radians(45.0))
 
+#: A moving obstacle whose velocity across the direction of travel is above this [m/s] is
+#: passed behind (on the side it comes from).
+CROSSING_SPEED = 0.05
+
 
 def _pick_side(
     pts: FloatArray,
     centre: FloatArray,
-    radius: float,
+    radius: float | FloatArray,
     t: FloatArray,
     nrm: FloatArray,
     robot_xy: FloatArray,
     guide_xy: FloatArray | None,
+    velocity: FloatArray | None = None,
     tie: float = 0.02,
 ) -> int:
-    if guide_xy is not None and len(guide_xy):
+    """``centre`` is ``(2,)``, or ``(K, 2)`` per reference point (then ``radius`` ``(K,)``)."""
+    if guide_xy is not None and len(guide_xy) and (centre.ndim == 1 or len(guide_xy) == len(pts)):
         # the side the previous plan passes the obstacle on: keeps reference and plan in step
         rel = guide_xy - centre
         near = np.abs(rel @ t) < radius
@@ -172,10 +178,15 @@ def _pick_side(
             g = float(np.mean(rel[near] @ nrm))
             if abs(g) >= tie:
                 return 1 if g > 0 else -1
+    if velocity is not None:
+        across = float(velocity @ nrm)
+        if abs(across) > CROSSING_SPEED:  # crossing the path: behind it, where it has been
+            return -1 if across > 0 else 1
     lateral = float(np.mean((pts - centre) @ nrm))  # where the (straight) reference passes
     if abs(lateral) >= tie:
         return 1 if lateral > 0 else -1
-    r = float((robot_xy - centre) @ nrm)
+    now = centre if centre.ndim == 1 else centre[0]
+    r = float((robot_xy - now) @ nrm)
     return 1 if r >= -tie else -1
 
 
@@ -188,6 +199,7 @@ def shape_around_obstacles(
     guide_xy: FloatArray | None = None,
     side_dirs: FloatArray | None = None,
     clearance: float = 0.0,
+    velocities: FloatArray | None = None,
 ) -> FloatArray:
     """Move reference poses that fall inside a circle around it, sideways to the path.
 
@@ -201,22 +213,27 @@ def shape_around_obstacles(
     than into a stall in front of it. ``sides[m]`` (+1 left, -1 right, 0 undecided) is kept
     while the obstacle is in the way, so the detour does not flip from step to step. An
     undecided side is chosen, in this order, as the side the previous plan ``guide_xy``
-    passes the obstacle on (reference and plan agree), the side of the centre the reference
-    passes (the shorter detour), and the side the robot is on (left when all of them are on
-    the line, within 2 cm). The side is
+    passes the obstacle on (reference and plan agree), for an obstacle crossing the path
+    (``velocities``) the side it comes from (the reference passes behind it), the side of
+    the centre the reference passes (the shorter detour), and the side the robot is on (left
+    when all of them are on the line, within 2 cm). The side is
     chosen again when the direction of travel has turned by more than 45 degrees since
     (a new leg of the path), if ``side_dirs`` remembers the directions. ``sides`` and
     ``side_dirs`` are updated in place. Returns ``ref`` itself when no point is inside a
     circle, else a shaped copy (heading column unchanged).
 
+    A moving obstacle is given per reference point: ``centres[m, k]`` and ``radii[m, k]`` are
+    where it is predicted when the reference is at point ``k``, so each point keeps clear of
+    the obstacle at its own time (not of where the obstacle was).
+
     Parameters
     ----------
     ref : ndarray, shape (K, 3)
         Reference poses.
-    centres : ndarray, shape (M, 2)
-        Circle centres [m].
-    radii : ndarray, shape (M,)
-        Circle radii [m] (the obstacle constraints).
+    centres : ndarray, shape (M, 2) or (M, K, 2)
+        Circle centres [m], fixed or per reference point.
+    radii : ndarray, shape (M,) or (M, K)
+        Circle radii [m] (the obstacle constraints), fixed or per reference point.
     sides : ndarray of int8, shape (M,)
         Detour side memory.
     robot_xy : ndarray, shape (2,)
@@ -227,22 +244,27 @@ def shape_around_obstacles(
         Direction of travel when each side was chosen.
     clearance : float
         How far outside the circle the moved points are put [m].
+    velocities : ndarray, shape (M, 2), optional
+        Velocities of the circles [m/s] (zero rows for fixed ones).
     """
     m_count = centres.shape[0]
     if m_count == 0:
         return ref
+    per_point = centres.ndim == 3
+    cxy = centres if per_point else centres[:, None, :]  # (M, K or 1, 2)
+    rr = radii if per_point else radii[:, None]  # (M, K or 1)
     pts = ref[:, :2]
-    r_out = radii + clearance
-    dx = pts[:, 0] - centres[:, 0:1]  # (M, K)
-    dy = pts[:, 1] - centres[:, 1:2]
+    r_out = rr + clearance
+    dx = pts[:, 0] - cxy[:, :, 0]  # (M, K)
+    dy = pts[:, 1] - cxy[:, :, 1]
     d2 = dx * dx + dy * dy
-    inside = d2 < (r_out * r_out)[:, None]
+    inside = d2 < r_out * r_out
     if not inside.any():  # the common case, decided with the fewest operations
         sides[:m_count] = 0
         return ref
     # the goal (and its repeats at the end of a path reference) is kept unless infeasible
     goal = np.all(pts == pts[-1], axis=1)
-    inside &= ~(goal[None, :] & (d2 >= (radii**2)[:, None]))
+    inside &= ~(goal[None, :] & (d2 >= rr**2))
     hit = inside.any(axis=1)
     sides[:m_count][~hit] = 0
     if not hit.any():
@@ -257,18 +279,23 @@ def shape_around_obstacles(
     out = ref.copy()
     for m in np.flatnonzero(hit):
         p = out[:, :2]
-        relm = p - centres[m]
+        relm = p - cxy[m]
         dm = relm[:, 0] ** 2 + relm[:, 1] ** 2
-        ins = (dm < r_out[m] ** 2) & ~(goal & (dm >= radii[m] ** 2))
+        ins = (dm < r_out[m] ** 2) & ~(goal & (dm >= rr[m] ** 2))
         if not ins.any():  # already moved out by a previous circle
             continue
         if sides[m] != 0 and side_dirs is not None and float(side_dirs[m] @ t) < _COS_TURN:
             sides[m] = 0  # a new leg: its own detour
         if sides[m] == 0:
-            sides[m] = _pick_side(ref[:, :2], centres[m], radii[m], t, nrm, robot_xy, guide_xy)
+            v = None if velocities is None else velocities[m]
+            sides[m] = _pick_side(ref[:, :2], cxy[m] if per_point else centres[m],
+                                  rr[m] if per_point else radii[m], t, nrm, robot_xy, guide_xy,
+                                  v)  # fmt: skip
             if side_dirs is not None:
                 side_dirs[m] = t
         a = relm[ins] @ t
-        lat = sides[m] * np.sqrt(np.maximum(r_out[m] ** 2 - a**2, 0.0))
-        out[ins, :2] = centres[m] + a[:, None] * t + lat[:, None] * nrm
+        ro = r_out[m][ins] if per_point else r_out[m]
+        lat = sides[m] * np.sqrt(np.maximum(ro**2 - a**2, 0.0))
+        c_ins = cxy[m][ins] if per_point else centres[m]
+        out[ins, :2] = c_ins + a[:, None] * t + lat[:, None] * nrm
     return out

@@ -170,6 +170,33 @@ class NMPCSettings(BaseModel):
         description="an obstacle is within reach when its inflated disc is closer to the robot "
         "than horizon * dt * top body speed plus this [m]",
     )
+    obstacle_prediction: Literal["constant-velocity", "none"] = Field(
+        default="constant-velocity",
+        description="where the moving obstacles are at each stage of the horizon: "
+        "'constant-velocity' (the tracker's prediction) or 'none' (the current estimate at "
+        "every stage: a reactive baseline)",
+    )
+    obstacle_accel_noise: float = Field(
+        default=0.3,
+        gt=0,
+        le=100.0,
+        description="white-noise acceleration of the obstacle tracker's constant-velocity "
+        "model: a moving obstacle's velocity drifts by this much in one second (one standard "
+        "deviation) [m/s^1.5]",
+    )
+    obstacle_uncertainty_scale: float = Field(
+        default=1.0,
+        ge=0,
+        le=10.0,
+        description="a moving obstacle's radius at a stage grows by this many standard "
+        "deviations of its predicted position [-]",
+    )
+    obstacle_growth_max: float = Field(
+        default=0.3,
+        ge=0,
+        le=100.0,
+        description="most a moving obstacle's radius grows with the prediction's uncertainty [m]",
+    )
     reference: Literal["path", "setpoint"] = Field(
         default="path", description="'path': along the polyline at path_speed; 'setpoint': waypoint"
     )

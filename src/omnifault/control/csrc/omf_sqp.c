@@ -7,7 +7,12 @@
  *   s.t.  x_{k+1} = f(x_k, u_k),   x_0 = x_init,
  *         -umax <= u_k <= umax   (hard),
  *         -du_max <= u_k - v_k <= du_max   (hard, optional: the wheel-rate limit),
- *         c_i(x_k) >= -s_i, s_i >= 0   (soft, exact L1 penalty).
+ *         c_i(x_k; o_k) >= -s_i, s_i >= 0   (soft, exact L1 penalty).
+ *
+ * The obstacle slots o_k are parameters of each stage (obs holds N + 1 blocks of M slots):
+ * a moving obstacle's predicted position and uncertainty-grown radius at the stage's time,
+ * a static one the same at every stage. Stage k's model function gets its own block, so the
+ * rows and the Riccati recursion are those of a static problem.
  *
  * The model (f, r, c and their Jacobians) comes from CasADi-generated C code
  * (omf_stage, omf_term in omf_model.c), i.e. from the very same expressions
@@ -386,7 +391,7 @@ static void stage_args(const prob_t* P, const double* X, const double* U, int k,
     arg[3] = P->qw + 3 * k;
     arg[4] = P->gamma;
     arg[5] = P->offset;
-    arg[6] = P->obs;
+    arg[6] = P->obs + 3 * MM * k; /* the obstacle block of stage k */
     arg[7] = &P->dt;
     arg[8] = &P->rw;
     arg[9] = &P->rdw;
@@ -413,7 +418,7 @@ static int eval_model(ws_t* W, const prob_t* P, const double* X, const double* U
     arg[0] = X + d->N * nx;
     arg[1] = P->ref + 3 * d->N;
     arg[2] = P->qw + 3 * d->N;
-    arg[3] = P->obs;
+    arg[3] = P->obs + 3 * MM * d->N;
     arg[4] = P->term;
     res[0] = L->rT;
     res[1] = L->JxT;
@@ -492,7 +497,7 @@ static void add_curvature(ws_t* W, const prob_t* P, int k, int q, int ri, double
         d = P->term[2] - W->cv[ri];
     } else {
         int m = (k < W->d.N) ? q - 2 * NU : q;
-        d = W->cv[ri] + P->obs[3 * m + 2];
+        d = W->cv[ri] + P->obs[3 * MM * k + 3 * m + 2];
     }
     if (!(d > OMF_CURV_MIN_DIST)) return;
     double kappa = lam / d;
@@ -1417,7 +1422,8 @@ static void write_info(double* info, int status, int it, const sqp_state_t* st) 
  *   x0    [nx]       initial state (pose, previous command)
  *   ref   [(N+1)*3]  reference poses
  *   qw    [(N+1)*3]  diagonal tracking weights per stage (stage N: terminal)
- *   gamma, offset [nu]; obs [3*M] (x, y, inflated radius); obs_on [M]; fixed [nu]
+ *   gamma, offset [nu]; obs [(N+1)*3*M] per stage k = 0..N the M slots (x, y, inflated
+ *                    radius) at the stage's time; obs_on [M]; fixed [nu]
  *   term  [3]        terminal set centre x, y and radius
  *   X [(N+1)*nx], U [N*nu]     in: initial guess (enum omf_warm), out: solution
  *   lam [N*ns + nt], pi [(N+1)*nx]  in: dual guess (warm), out: multipliers

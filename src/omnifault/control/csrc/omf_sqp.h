@@ -96,6 +96,9 @@ enum omf_ipm_stat {
 
 int omf_work_size(int N, int nu, int M, long long* n_double, long long* n_int);
 
+/* obs (omf_solve, omf_evaluate, omf_test_rows): N + 1 blocks, stage k = 0..N, of the M slots
+   [x, y, inflated radius], column-major 3 x M per block (stage k's obstacles at its time). */
+
 int omf_solve(const int* iopt, const double* dopt, const double* x0, const double* ref,
               const double* qw, const double* gamma, const double* offset, const double* obs,
               const int* obs_on, const int* fixed, const double* term, double* X, double* U,
