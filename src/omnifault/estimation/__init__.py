@@ -3,7 +3,9 @@
 Modules: :mod:`.ekf` (one filter), :mod:`.detector` (:class:`FaultDetector`, which runs
 :mod:`.bank`, :mod:`.probabilities`, :mod:`.decision` and :mod:`.free_wheel`), :mod:`.output`
 (what it reports), :mod:`.bound` and :mod:`.history` (the information bound on the delay),
-:mod:`.scoring` (decisions against true faults), :mod:`.settings`.
+:mod:`.scoring` (decisions against true faults), :mod:`.settings`; :mod:`.obstacle_tracker`
+(:class:`ObstacleTracker`: constant-velocity Kalman filters of moving obstacles and their
+forecasts over a horizon).
 
 >>> from omnifault.estimation import FaultDetector, DetectorSettings
 >>> from omnifault.model import RobotParams
@@ -16,6 +18,7 @@ from omnifault.estimation.bound import divergence_curves, information_bound
 from omnifault.estimation.decision import FaultDecision
 from omnifault.estimation.detector import FaultDetector, Phase
 from omnifault.estimation.ekf import EKF
+from omnifault.estimation.obstacle_tracker import PREDICTION_MODES, ObstacleTracker
 from omnifault.estimation.output import STATUSES, DetectorOutput, DetectorStatus
 from omnifault.estimation.scoring import ONSET_TOLERANCE_S, DetectionScore, score_detection
 from omnifault.estimation.settings import DetectorSettings
@@ -23,6 +26,7 @@ from omnifault.estimation.settings import DetectorSettings
 __all__ = [
     "EKF",
     "ONSET_TOLERANCE_S",
+    "PREDICTION_MODES",
     "STATUSES",
     "DetectionScore",
     "DetectorOutput",
@@ -30,6 +34,7 @@ __all__ = [
     "DetectorStatus",
     "FaultDecision",
     "FaultDetector",
+    "ObstacleTracker",
     "Phase",
     "divergence_curves",
     "information_bound",
