@@ -13,7 +13,9 @@ import numpy as np
 import yaml
 from pydantic import (
     Field,
+    SerializerFunctionWrapHandler,
     field_validator,
+    model_serializer,
     model_validator,
 )
 
@@ -30,6 +32,9 @@ MAX_OBSTACLES = 10_000
 MAX_FAULTS = 64
 MAX_STEPS = 200_000  # duration / dt: 5.5 h at 10 Hz, about 0.2 GB of per-step logs
 MAX_COORDINATE_M = 1.0e6  # |x|, |y| of poses, waypoints and obstacles
+MAX_PATH_KNOTS = 10_000  # knots of one obstacle's path
+MAX_OBSTACLE_SPEED = 100.0  # |vx|, |vy| of a moving obstacle [m/s]
+MAX_TIME_S = 1.0e6  # |t| of path knots and of at_time [s]
 
 
 class RobotConfig(Strict):
@@ -81,13 +86,91 @@ class RobotConfig(Strict):
 Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE_M, le=MAX_COORDINATE_M)]
 
 
+Speed = Annotated[float, Field(ge=-MAX_OBSTACLE_SPEED, le=MAX_OBSTACLE_SPEED)]
+
+
 class ObstacleConfig(Strict):
-    x: Coordinate
-    y: Coordinate
+    """A circle, in one of three forms:
+
+    * static: ``{x, y, radius}`` (on the robot's map);
+    * constant velocity: ``{x, y, radius, vx, vy}`` [m/s] from t = 0, with ``(x, y)`` its
+      position at t = 0, or at ``at_time`` [s] when given (where it passes at that time);
+    * a path: ``{radius, path: [[t, x, y], ...]}``, piecewise linear in time [s, m, m], held
+      at the first knot before it and at the last one after it.
+
+    A moving obstacle (either of the last two, also at zero speed) is sensed with noise and
+    tracked by the robot. Fields that are not given are left out of the dumped mapping, so a
+    static obstacle reads back as ``{x, y, radius}``.
+    """
+
+    x: Coordinate | None = None
+    y: Coordinate | None = None
     radius: float = Field(gt=0, le=1.0e4)
+    vx: Speed | None = Field(None, description="velocity x [m/s] (moving)")
+    vy: Speed | None = Field(None, description="velocity y [m/s] (moving)")
+    at_time: float | None = Field(
+        None, ge=-MAX_TIME_S, le=MAX_TIME_S,
+        description="time [s] at which a constant-velocity obstacle is at (x, y) (default 0)",
+    )
+    path: list[list[float]] | None = Field(
+        None, min_length=2, max_length=MAX_PATH_KNOTS, description="knots [t, x, y] [s, m, m]"
+    )
+
+    @field_validator("path")
+    @classmethod
+    def _path(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is None:
+            return v
+        for i, k in enumerate(v):
+            if len(k) != 3:
+                raise ValueError(f"knot {i} must be [t, x, y], got {k}")
+            if abs(k[0]) > MAX_TIME_S or max(abs(k[1]), abs(k[2])) > MAX_COORDINATE_M:
+                raise ValueError(
+                    f"knot {i} = {k} is out of range (|t| <= {MAX_TIME_S:g} s, "
+                    f"|x|, |y| <= {MAX_COORDINATE_M:g} m)"
+                )
+            if i and k[0] <= v[i - 1][0]:
+                raise ValueError(
+                    f"knot times must increase strictly: knot {i} at t = {k[0]} s after "
+                    f"t = {v[i - 1][0]} s"
+                )
+        return v
+
+    @model_validator(mode="after")
+    def _form(self) -> ObstacleConfig:
+        if self.path is not None:
+            extra = [n for n in ("x", "y", "vx", "vy", "at_time") if getattr(self, n) is not None]
+            if extra:
+                raise ValueError(
+                    f"an obstacle with a path takes only radius and path, not {', '.join(extra)}"
+                )
+            return self
+        missing = [n for n in ("x", "y") if getattr(self, n) is None]
+        if missing:
+            raise ValueError(
+                f"obstacle needs {' and '.join(missing)} (or a path: {{radius, path: "
+                "[[t, x, y], ...]})"
+            )
+        if self.at_time is not None and self.vx is None and self.vy is None:
+            raise ValueError("at_time goes with a velocity (vx, vy): a static obstacle has none")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _without_unset(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return {k: v for k, v in handler(self).items() if v is not None}
+
+    @property
+    def moving(self) -> bool:
+        return self.path is not None or self.vx is not None or self.vy is not None
 
     def to_obstacle(self) -> Obstacle:
-        return Obstacle(self.x, self.y, self.radius)
+        if self.path is not None:
+            return Obstacle.along_path(self.radius, self.path)
+        assert self.x is not None and self.y is not None
+        if not self.moving:
+            return Obstacle(self.x, self.y, self.radius)
+        return Obstacle(self.x, self.y, self.radius, vx=self.vx or 0.0, vy=self.vy or 0.0,
+                        at_time=self.at_time or 0.0)  # fmt: skip
 
 
 class FaultConfig(Strict):
@@ -123,6 +206,10 @@ class NoiseConfig(Strict):
     outlier_prob: float = Field(0.0, ge=0, le=0.5, description="probability of a pose glitch")
     outlier_position: float = Field(0.10, ge=0, le=100.0, description="glitch size [m]")
     outlier_heading: float = Field(0.0, ge=0, le=math.pi, description="glitch size [rad]")
+    obstacle_std: float = Field(
+        0.05, ge=0, le=100.0,
+        description="noise of each sensed position of a moving obstacle [m] (per axis)",
+    )
 
     @field_validator("pose_std")
     @classmethod
@@ -217,23 +304,37 @@ class Scenario(Strict):
             raise ValueError(f"faults name a wheel twice ({wheels}); give one fault per wheel")
 
     def _check_clear_of_obstacles(self) -> None:
-        """Start and waypoints outside every obstacle (footprint included), vectorised."""
+        """Start and waypoints outside every static obstacle, the start outside every moving
+        one where it is at t = 0 (footprint included), vectorised."""
         if not self.obstacles:
             return
         fp = self.robot.footprint_radius
-        obs = np.array([[o.x, o.y, o.radius] for o in self.obstacles])
+        index = [i for i, o in enumerate(self.obstacles) if not o.moving]
         pts = np.array([self.start[:2]] + [w[:2] for w in self.waypoints])
-        d = np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
-        inside = d < obs[None, :, 2] + fp
-        if not inside.any():
-            return
-        k, i = (int(v) for v in np.argwhere(inside)[0])
-        label = "start" if k == 0 else f"waypoints[{k - 1}]"
-        o = self.obstacles[i]
-        raise ValueError(
-            f"{label} {list(pts[k])} is inside obstacles[{i}] (centre ({o.x}, {o.y}), "
-            f"radius {o.radius} m + footprint {fp} m; distance {d[k, i]:.3f} m)"
-        )
+        if index:
+            obs = np.array([[self.obstacles[i].x, self.obstacles[i].y, self.obstacles[i].radius]
+                            for i in index])  # fmt: skip
+            d = np.hypot(pts[:, None, 0] - obs[None, :, 0], pts[:, None, 1] - obs[None, :, 1])
+            inside = d < obs[None, :, 2] + fp
+            if inside.any():
+                k, j = (int(v) for v in np.argwhere(inside)[0])
+                label = "start" if k == 0 else f"waypoints[{k - 1}]"
+                o = self.obstacles[index[j]]
+                raise ValueError(
+                    f"{label} {pts[k].tolist()} is inside obstacles[{index[j]}] (centre ({o.x}, "
+                    f"{o.y}), radius {o.radius} m + footprint {fp} m; distance {d[k, j]:.3f} m)"
+                )
+        for i, oc in enumerate(self.obstacles):
+            if not oc.moving:
+                continue
+            c = oc.to_obstacle().position(0.0)
+            d0 = float(np.hypot(pts[0, 0] - c[0], pts[0, 1] - c[1]))
+            if d0 < oc.radius + fp:
+                raise ValueError(
+                    f"start {pts[0].tolist()} is inside the moving obstacles[{i}] at t = 0 (centre "
+                    f"({c[0]:.3f}, {c[1]:.3f}), radius {oc.radius} m + footprint {fp} m; "
+                    f"distance {d0:.3f} m)"
+                )
 
     # --- conversions -----------------------------------------------------------------------
     def robot_params(self) -> RobotParams:
