@@ -19,8 +19,10 @@ from omnifault.viz import save_figures
 METRIC_KEYS = [
     "scenario", "seed", "controller", "status", "completed", "waypoints_reached",
     "waypoints_total", "time_to_goal_s", "tracking_rmse_m", "min_clearance_m", "collisions",
-    "faults", "detection", "solver", "wall_time_s",
+    "collisions_unavoidable", "faults", "detection", "solver", "encounters", "wall_time_s",
 ]
+ENCOUNTER_KEYS = ["moving_obstacles", "contacts", "contacts_unavoidable", "first_contact_s",
+                  "min_clearance_moving_m"]
 DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind"]
 SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks",
                "obstacles_considered_max", "obstacles_dropped_steps"]
@@ -118,6 +120,7 @@ def test_result_files_and_columns(sim: Simulator, tmp_path: Path) -> None:
     m = json.loads((tmp_path / "metrics.json").read_text())
     assert list(m) == METRIC_KEYS
     assert list(m["detection"]) == DETECTION_KEYS and list(m["solver"]) == SOLVER_KEYS
+    assert list(m["encounters"]) == ENCOUNTER_KEYS
     assert MissionMetrics.from_dict(m) == res.metrics
     assert m["detection"]["bound_s"] is not None
     assert m["min_clearance_m"] == pytest.approx(float(np.nanmin(res.clearance)))

@@ -158,6 +158,7 @@ def make_result(
         waypoint_index=waypoint_index,
         obstacles_considered=np.full(K, len(obs), dtype=np.int64),
         obstacles_dropped=np.zeros(K, dtype=np.int64),
+        obstacle_forecast=np.full((K, 0, 0, 2), np.nan),
         q_end=q[-1].copy(),
         metrics=metrics,
         scenario={"waypoint_tolerance": 0.1},

@@ -15,6 +15,12 @@ The paper's system is :class:`NMPCController`: fault detector (bank of EKFs) -> 
 * ``"healthy"`` (``unaware``): the healthy model whatever happens.
 
 Every variant runs the detector, so false alarms are counted for all of them.
+
+Moving obstacles: the loop hands each period's sensed obstacle positions to a controller that
+has :meth:`~NMPCController.observe_obstacles` (:class:`ObstacleObserver`) before its
+:meth:`~Controller.step`; :class:`NMPCController` filters them with its obstacle tracker
+(:class:`omnifault.estimation.ObstacleTracker`) once per step and gives the planner the
+forecast over its horizon (``set_obstacle_forecast``).
 """
 
 from __future__ import annotations
@@ -29,8 +35,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from omnifault.control import NMPCSettings, StepInfo, WaypointReference
-from omnifault.estimation import DetectorOutput, FaultDetector
-from omnifault.model import Obstacle, fault_vectors, step_exact
+from omnifault.estimation import DetectorOutput, FaultDetector, ObstacleTracker
+from omnifault.model import Obstacle, ObstacleForecast, fault_vectors, step_exact
 from omnifault.sim.mission import Mission
 
 FloatArray = NDArray[np.float64]
@@ -86,6 +92,9 @@ class ControlStep:
     obstacles_considered, obstacles_dropped : int
         Obstacles the planner kept as constraints of this step, and those within its reach it
         had no room for.
+    obstacle_forecast : ObstacleForecast or None
+        Where the controller predicted the moving obstacles over its horizon (None without
+        moving obstacles).
     """
 
     u: FloatArray
@@ -103,6 +112,7 @@ class ControlStep:
     stop: bool = False
     obstacles_considered: int = 0
     obstacles_dropped: int = 0
+    obstacle_forecast: ObstacleForecast | None = None
 
 
 @runtime_checkable
@@ -141,6 +151,15 @@ class Controller(Protocol):
     def waypoints_reached(self) -> int: ...
 
 
+@runtime_checkable
+class ObstacleObserver(Protocol):
+    """A controller that senses moving obstacles: the loop calls :meth:`observe_obstacles`
+    in every control period before :meth:`Controller.step`, with the sensed centres of the
+    mission's moving obstacles (``Mission.moving_obstacles`` order)."""
+
+    def observe_obstacles(self, t: float, z: FloatArray) -> None: ...
+
+
 class StepObserver(Protocol):
     """Watches a run as it happens (a live view, a log writer): called by the loop after each
     control period, with the true pose at its start, what the controller did and the wheel
@@ -168,6 +187,18 @@ class Planner(Protocol):
     def make_step(
         self, x: ArrayLike, ref: ArrayLike, gamma: ArrayLike, offset: ArrayLike | None = None
     ) -> tuple[FloatArray, StepInfo]: ...
+
+
+def make_obstacle_tracker(mission: Mission, settings: NMPCSettings) -> ObstacleTracker | None:
+    """The tracker of the mission's moving obstacles (None without any): the sensor noise of
+    the mission, the motion model of the controller settings."""
+    moving = mission.moving_obstacles
+    if not moving:
+        return None
+    return ObstacleTracker(
+        [o.radius for o in moving], mission.dt, mission.obstacle_std,
+        settings.obstacle_accel_noise,
+    )
 
 
 def make_detector(mission: Mission) -> FaultDetector:
@@ -254,7 +285,16 @@ class NMPCController:
             self._hypotheses = ()
         self._x_meas = np.array(z0 if z0 is not None else mission.start, dtype=float)
         self.planner.reset()
-        self.planner.set_obstacles(list(mission.obstacles))
+        self.planner.set_obstacles(list(mission.static_obstacles))
+        self._obstacle_tracker = make_obstacle_tracker(mission, self.planner.settings)
+        self._obstacle_z: FloatArray | None = None
+        if self._obstacle_tracker is not None and not hasattr(
+            self.planner, "set_obstacle_forecast"
+        ):
+            raise ValueError(
+                f"the mission has moving obstacles but the planner {type(self.planner).__name__} "
+                "takes no obstacle forecast (set_obstacle_forecast)"
+            )
         self._ref = WaypointReference(
             mission.waypoints, mission.start, self.planner.settings, tolerance=mission.tolerance
         )
@@ -301,6 +341,25 @@ class NMPCController:
             raise RuntimeError("reset() the controller with a mission first")
         return self._mission
 
+    def observe_obstacles(self, t: float, z: FloatArray) -> None:
+        """The sensed centres ``(M, 2)`` of the moving obstacles at time ``t`` (the loop's
+        obstacle sensor); filtered at the next :meth:`step`."""
+        self._obstacle_z = np.asarray(z, dtype=float)
+
+    def _track_obstacles(self) -> ObstacleForecast | None:
+        """Once per step: the tracker takes the latest sample and the planner gets the
+        forecast over its horizon."""
+        trk = self._obstacle_tracker
+        if trk is None:
+            return None
+        if self._obstacle_z is not None:
+            trk.step(self._obstacle_z)
+            self._obstacle_z = None
+        settings = self.planner.settings
+        forecast = trk.forecast(settings.horizon, settings.obstacle_prediction)
+        self.planner.set_obstacle_forecast(forecast)  # type: ignore[attr-defined]
+        return forecast
+
     def step(self, t: float, z: FloatArray | None, plan: bool = True) -> ControlStep:
         ref = self.reference
         x_hat, out = self._estimate(z)
@@ -328,6 +387,7 @@ class NMPCController:
             pred = np.repeat(x_hat[None], self.planner.settings.horizon + 1, 0)
             return ControlStep(u=self._zeros, status=UNCONTROLLABLE, solve_ms=0.0,
                                predicted=pred, stop=True, done=done, **common)  # fmt: skip
+        forecast = self._track_obstacles()
         t0 = perf_counter()
         u, info = self.planner.make_step(x_hat, r, gamma, offset)
         solve_ms = (perf_counter() - t0) * 1e3
@@ -337,4 +397,5 @@ class NMPCController:
         return ControlStep(u=u, status=info.status, solve_ms=solve_ms, predicted=info.predicted,
                            reference=ref_next, done=done,
                            obstacles_considered=info.obstacles_considered,
-                           obstacles_dropped=info.obstacles_dropped, **common)  # fmt: skip
+                           obstacles_dropped=info.obstacles_dropped,
+                           obstacle_forecast=forecast, **common)  # fmt: skip

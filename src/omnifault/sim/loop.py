@@ -6,6 +6,12 @@ campaign worker compiles one solver. What drives the robot is a
 :class:`~omnifault.sim.controllers.Controller`: one of the built-in names of
 :data:`~omnifault.sim.controllers.CONTROLLERS`, or any object with that protocol (a benchmark's
 scripted commands, another solver).
+
+Moving obstacles: the loop senses them once per period (:func:`make_obstacle_sensor`, a
+random stream of its own) and hands the samples to a controller that takes them
+(:func:`sense_obstacles`); the plant records its poses within each period and an
+:class:`~omnifault.sim.encounters.EncounterMonitor` checks them against the obstacles' true
+positions (clearance, contacts, which of them were unavoidable).
 """
 
 from __future__ import annotations
@@ -20,19 +26,30 @@ import numpy as np
 
 from omnifault.config import Scenario, ScenarioError, load_scenario, scenario_from_dict
 from omnifault.control import NMPC, NMPCSettings
-from omnifault.model import FaultKind, RobotParams, fault_vectors, min_clearance
-from omnifault.sim.controllers import CONTROLLERS, Controller, NMPCController, StepObserver
+from omnifault.model import FaultKind, RobotParams, clearance, fault_vectors, min_clearance
+from omnifault.sim.controllers import (
+    CONTROLLERS,
+    Controller,
+    NMPCController,
+    ObstacleObserver,
+    StepObserver,
+)
+from omnifault.sim.encounters import EncounterMonitor
 from omnifault.sim.metrics import (
     DetectionMetrics,
+    EncounterMetrics,
     FaultRecord,
     MissionMetrics,
     clearance_and_tracking,
+    contact_episodes,
     detection_metrics,
+    distance_to_polyline,
     rms,
     solver_metrics,
 )
 from omnifault.sim.mission import Mission
-from omnifault.sim.plant import KinematicPlant, Plant, PoseSensor
+from omnifault.sim.obstacle_sensor import ObstacleSensor
+from omnifault.sim.plant import KinematicPlant, PathSampling, Plant, PoseSensor
 from omnifault.sim.result import SimResult
 from omnifault.sim.trace import Trace
 
@@ -88,6 +105,28 @@ def make_sensor(sc: Scenario, rng: np.random.Generator) -> PoseSensor:
         outlier_prob=nz.outlier_prob, outlier_position=nz.outlier_position,
         outlier_heading=nz.outlier_heading,
     )
+
+
+#: Poses the plant records within each control period when obstacles move (for the clearance
+#: between control steps: 1 cm apart at 1 m/s with dt = 0.1 s).
+PATH_SAMPLES = 10
+
+
+def make_obstacle_sensor(sc: Scenario, rng: np.random.Generator) -> ObstacleSensor | None:
+    """The sensor of a scenario's moving obstacles (``noise.obstacle_std``); None without."""
+    moving = [o for o in sc.obstacle_list() if o.moving]
+    return ObstacleSensor(moving, sc.noise.obstacle_std, rng) if moving else None
+
+
+def sense_obstacles(ctrl: Controller, sensor: ObstacleSensor | None, t: float) -> None:
+    """The loop's obstacle hook: this period's sensed obstacles to a controller that takes
+    them (the sensor draws its noise whether or not it does, so every controller of a run
+    sees the same obstacle noise)."""
+    if sensor is None:
+        return
+    z = sensor.measure(t)
+    if isinstance(ctrl, ObstacleObserver):
+        ctrl.observe_obstacles(t, z)
 
 
 def _params_key(p: RobotParams) -> tuple[Any, ...]:
@@ -174,9 +213,14 @@ class Simulator:
             self.make_controller(controller, mission) if isinstance(controller, str)
             else controller
         )  # fmt: skip
-        plant_ss, sensor_ss = np.random.SeedSequence(seed).spawn(2)
+        # the third stream is the obstacle sensor's: the first two are what they always were
+        plant_ss, sensor_ss, obstacle_ss = np.random.SeedSequence(seed).spawn(3)
         plant = make_plant(sc, np.random.default_rng(plant_ss))
         sensor = make_sensor(sc, np.random.default_rng(sensor_ss))
+        obstacle_sensor = make_obstacle_sensor(sc, np.random.default_rng(obstacle_ss))
+        monitor = EncounterMonitor(mission) if obstacle_sensor is not None else None
+        if monitor is not None and isinstance(plant, PathSampling):
+            plant.path_samples = PATH_SAMPLES
         plant.reset(mission.start)
         z = sensor.measure(mission.start)
         ctrl.reset(mission, z)
@@ -186,13 +230,14 @@ class Simulator:
         for obs in observers:
             obs.on_start(mission, tuple(ctrl.hypotheses))
         status, k_end, time_to_goal, q_end = self._loop(
-            mission, ctrl, plant, sensor, trace, z, progress, observers
-        )
+            mission, ctrl, plant, sensor, trace, z, progress, observers,
+            obstacle_sensor, monitor,
+        )  # fmt: skip
         for obs in observers:
             obs.on_end(status)
         return self._result(
             sc, mission, ctrl, seed, status, trace.truncated(k_end), q_end, time_to_goal, bound,
-            wall0,
+            wall0, monitor,
         )
 
     @staticmethod
@@ -200,6 +245,8 @@ class Simulator:
         mission: Mission, ctrl: Controller, plant: Plant, sensor: PoseSensor, trace: Trace,
         z: Any, progress: Callable[[int, int], None] | None,
         observers: Sequence[StepObserver] = (),
+        obstacle_sensor: ObstacleSensor | None = None,
+        monitor: EncounterMonitor | None = None,
     ) -> tuple[str, int, float | None, np.ndarray]:
         """Step the mission; return ``(status, steps logged, time to goal, final true pose)``."""
         K, dt = mission.steps, mission.dt
@@ -207,6 +254,7 @@ class Simulator:
         t_goal: float | None = None
         for k in range(K):
             t = k * dt
+            sense_obstacles(ctrl, obstacle_sensor, t)
             s = ctrl.step(t, z)
             if s.done and t_goal is None:
                 t_goal = t
@@ -215,9 +263,13 @@ class Simulator:
             trace.record(k, t, q, s)
             if s.stop:
                 trace.omega_actual[k] = 0.0
+                if monitor is not None:
+                    monitor.period(t, q)
                 return "uncontrollable", k + 1, None, q
             q_k = q
             q = plant.step(s.u, t)
+            if monitor is not None:
+                monitor.period(t, q_k, getattr(plant, "last_path", None))
             trace.omega_actual[k] = plant.last_omega_actual
             for obs in observers:
                 obs.on_step(k, t, q_k, s, plant.last_omega_actual)
@@ -233,25 +285,34 @@ class Simulator:
     def _result(
         sc: Scenario, mission: Mission, ctrl: Controller, seed: int, status: str, tr: Trace,
         q_end: np.ndarray, time_to_goal: float | None, bound: bool, wall0: float,
+        monitor: EncounterMonitor | None = None,
     ) -> SimResult:
-        clear, track = clearance_and_tracking(tr.q_true, mission)
-        collisions = int(np.sum(clear < 0)) if mission.obstacles else 0
+        if monitor is None:
+            clear, track = clearance_and_tracking(tr.q_true, mission)
+            collisions = int(np.sum(clear < 0)) if mission.obstacles else 0
+            min_clear = (
+                min_clearance(tr.q_true, list(mission.obstacles), mission.footprint_radius)
+                if len(tr.q_true) else None
+            )  # fmt: skip
+            unavoidable = 0
+            encounters = _static_encounters(tr.q_true, mission) if collisions else None
+        else:
+            clear, track, collisions, min_clear, unavoidable, encounters = _moving_outcome(
+                tr.q_true, mission, monitor
+            )
         if collisions and status != "uncontrollable":
             status = "collision"
         metrics = MissionMetrics(
             scenario=sc.name, seed=seed, controller=ctrl.name, status=status,
             completed=status == "completed", waypoints_reached=ctrl.waypoints_reached,
             waypoints_total=len(mission.waypoints), time_to_goal_s=time_to_goal,
-            tracking_rmse_m=rms(track),
-            min_clearance_m=(
-                min_clearance(tr.q_true, list(mission.obstacles), mission.footprint_radius)
-                if len(tr.q_true) else None
-            ),
-            collisions=collisions,
+            tracking_rmse_m=rms(track), min_clearance_m=min_clear, collisions=collisions,
+            collisions_unavoidable=unavoidable,
             faults=[FaultRecord(f.wheel, f.time, f.kind.value) for f in mission.faults.faults],
             detection=_detection(mission, ctrl, bound),
             solver=solver_metrics(tr.solve_ms, tr.solver_status, tr.obstacles_considered,
                                   tr.obstacles_dropped),
+            encounters=encounters or EncounterMetrics(),
         )  # fmt: skip
         metrics = metrics.replace(wall_time_s=time.perf_counter() - wall0)
         return SimResult(
@@ -260,6 +321,39 @@ class Simulator:
             q_end=np.array(q_end, dtype=float), metrics=metrics,
             scenario=sc.model_dump(mode="json"), **tr.columns(),
         )
+
+
+def _static_encounters(q: np.ndarray, mission: Mission) -> EncounterMetrics:
+    """Contact episodes with static obstacles, at the control steps (none is unavoidable)."""
+    per_obstacle = clearance(q, list(mission.obstacles), mission.footprint_radius)
+    first = np.flatnonzero((per_obstacle < 0).any(axis=1))
+    return EncounterMetrics(
+        contacts=contact_episodes(per_obstacle),
+        first_contact_s=float(first[0] * mission.dt) if first.size else None,
+    )
+
+
+def _moving_outcome(
+    q: np.ndarray, mission: Mission, monitor: EncounterMonitor
+) -> tuple[np.ndarray, np.ndarray, int, float | None, int, EncounterMetrics]:
+    """Per-step clearance and tracking, collisions, smallest clearance, unavoidable
+    collisions and the encounter record of a run with moving obstacles (from the monitor:
+    the plant's poses within each period against the obstacles' true positions)."""
+    K = len(q)
+    clear = monitor.clearance[:K]
+    track = distance_to_polyline(q, mission.path) if K else np.zeros(0)
+    neg = clear < 0
+    unavoidable = int((neg & monitor.unavoidable_periods[:K]).sum())
+    contacts = monitor.contacts
+    encounters = EncounterMetrics(
+        moving_obstacles=len(mission.moving_obstacles),
+        contacts=len(contacts),
+        contacts_unavoidable=sum(c.unavoidable for c in contacts),
+        first_contact_s=contacts[0].time_s if contacts else None,
+        min_clearance_moving_m=monitor.min_clearance_moving,
+    )
+    min_clear = float(clear.min()) if K else None
+    return clear, track, int(neg.sum()), min_clear, unavoidable, encounters
 
 
 def _detection(mission: Mission, ctrl: Controller, bound: bool) -> DetectionMetrics:

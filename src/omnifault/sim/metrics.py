@@ -70,8 +70,32 @@ class SolverMetrics:
 
 
 @dataclass(frozen=True)
+class EncounterMetrics:
+    """Contacts with obstacles (:mod:`omnifault.sim.encounters`).
+
+    ``contacts`` counts episodes of negative clearance (per obstacle), ``contacts_unavoidable``
+    those in which the obstacle closed in faster than the robot could move away from it;
+    ``first_contact_s`` is when the first began. With moving obstacles the clearance is
+    checked within each control period, against where the obstacles truly are then;
+    ``min_clearance_moving_m`` is the smallest to a moving one.
+    """
+
+    moving_obstacles: int = 0
+    contacts: int = 0
+    contacts_unavoidable: int = 0
+    first_contact_s: float | None = None
+    min_clearance_moving_m: float | None = None
+
+
+@dataclass(frozen=True)
 class MissionMetrics:
-    """``metrics.json`` of one run."""
+    """``metrics.json`` of one run.
+
+    ``collisions`` counts the control periods with a contact (footprint overlapping an
+    obstacle: at the step's pose with static obstacles only; with moving ones anywhere within
+    the period), ``collisions_unavoidable`` those of them whose every contact was unavoidable
+    (see :class:`EncounterMetrics`).
+    """
 
     scenario: str
     seed: int
@@ -84,9 +108,11 @@ class MissionMetrics:
     tracking_rmse_m: float
     min_clearance_m: float | None
     collisions: int
+    collisions_unavoidable: int = 0
     faults: list[FaultRecord] = field(default_factory=list)
     detection: DetectionMetrics = field(default_factory=DetectionMetrics)
     solver: SolverMetrics = field(default_factory=SolverMetrics)
+    encounters: EncounterMetrics = field(default_factory=EncounterMetrics)
     wall_time_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
@@ -100,6 +126,7 @@ class MissionMetrics:
         d["faults"] = [FaultRecord(**f) for f in d.get("faults") or []]
         d["detection"] = DetectionMetrics(**(d.get("detection") or {}))
         d["solver"] = SolverMetrics(**(d.get("solver") or {}))
+        d["encounters"] = EncounterMetrics(**(d.get("encounters") or {}))
         return cls(**d)
 
     def replace(self, **changes: Any) -> MissionMetrics:
@@ -171,9 +198,24 @@ def format_value(v: Any, digits: int = 2, missing: str = "–") -> str:
     return str(v)
 
 
+def contact_episodes(clear: ArrayLike) -> int:
+    """Runs of consecutive negative entries of a per-step clearance ``(K,)``, or summed over
+    the columns of ``(K, M)`` (one per obstacle); NaN is not negative.
+
+    >>> contact_episodes([[1.0, -1.0], [-1.0, -1.0], [1.0, 2.0], [-1.0, 2.0]])
+    3
+    """
+    neg = np.asarray(clear, dtype=float) < 0
+    if neg.ndim == 1:
+        neg = neg[:, None]
+    if not neg.size:
+        return 0
+    return int(np.count_nonzero(neg[1:] & ~neg[:-1]) + np.count_nonzero(neg[0]))
+
+
 def clearance_and_tracking(q: ArrayLike, mission: Mission) -> tuple[FloatArray, FloatArray]:
-    """Per step: smallest clearance to any obstacle [m] (NaN without obstacles) and distance to
-    the reference polyline [m]."""
+    """Per step: smallest clearance to any obstacle at its position (``x, y``) [m] (NaN
+    without obstacles) and distance to the reference polyline [m]."""
     qa = np.asarray(q, dtype=float).reshape(-1, 3)
     K = qa.shape[0]
     obstacles = list(mission.obstacles)

@@ -37,7 +37,8 @@ class Mission:
     tolerance : float
         Waypoint radius [m].
     obstacles : tuple of Obstacle
-        Static circular obstacles.
+        Circular obstacles, static (on the robot's map) and moving (their true motion: the
+        robot senses them, see ``static_obstacles`` and ``moving_obstacles``).
     footprint_radius : float
         Radius of the robot's outline [m].
     faults : FaultSchedule
@@ -52,6 +53,8 @@ class Mission:
     latency_steps : int
         Pose measurements arrive this many control periods late; the controller knows it and
         predicts the pose forward over the commands sent since.
+    obstacle_std : float
+        Noise of each sensed position of a moving obstacle [m] (per axis).
     stop_at_goal : bool
         End the mission when the last waypoint is reached (``False``: hold there until
         ``steps`` have run, as a fixed-length benchmark needs).
@@ -73,6 +76,7 @@ class Mission:
     wheel_std: float = 0.05
     latency_steps: int = 0
     stop_at_goal: bool = True
+    obstacle_std: float = 0.05
 
     @classmethod
     def from_scenario(cls, sc: Scenario, stop_at_goal: bool = True) -> Mission:
@@ -96,7 +100,18 @@ class Mission:
             wheel_std=est.wheel_std if est.wheel_std is not None else sc.noise.wheel_std,
             latency_steps=sc.noise.latency_steps,
             stop_at_goal=stop_at_goal,
+            obstacle_std=sc.noise.obstacle_std,
         )
+
+    @property
+    def static_obstacles(self) -> tuple[Obstacle, ...]:
+        """The obstacles that do not move (the robot's map)."""
+        return tuple(o for o in self.obstacles if not o.moving)
+
+    @property
+    def moving_obstacles(self) -> tuple[Obstacle, ...]:
+        """The obstacles that move (sensed and tracked by the robot), in scenario order."""
+        return tuple(o for o in self.obstacles if o.moving)
 
     @property
     def n_wheels(self) -> int:

@@ -368,6 +368,10 @@ class MujocoPlant:
         The compiled model and its state (read them; change them at your own risk).
     substeps : int
         Physics steps per control period.
+    path_samples : int
+        With ``path_samples > 0`` each :meth:`step` records the base's pose every
+        ``max(1, substeps // path_samples)`` physics steps (and at the end) in ``last_path``
+        (rows ``[t, x, y, phi]``), for the clearance to moving obstacles between control steps.
     """
 
     def __init__(
@@ -437,6 +441,8 @@ class MujocoPlant:
         self._driven = np.ones(self.n_wheels, dtype=bool)
         self._phi = 0.0
         self.last_omega_actual = np.zeros(self.n_wheels)
+        self.path_samples = 0
+        self.last_path = np.zeros((0, 4))
         self.reset(np.zeros(3))
 
     # -- set-up -------------------------------------------------------------------------------
@@ -532,6 +538,7 @@ class MujocoPlant:
         d = self.data
         angle0 = d.qpos[self._wheel_qpos].copy()
         bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        path: list[tuple[float, float, float, float]] = []
         for t0, steps in self._segments(t):
             active = self.faults.active(t0)
             if active != self._active:
@@ -540,7 +547,10 @@ class MujocoPlant:
             if noise is not None:
                 ref = ref + noise * self._driven
             d.ctrl[self._act] = ref
-            mujoco.mj_step(self.model, d, steps)
+            if self.path_samples:
+                self._step_sampled(t0, steps, path)
+            else:
+                mujoco.mj_step(self.model, d, steps)
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != bad or not np.all(
             np.isfinite(d.qpos)
         ):
@@ -552,7 +562,25 @@ class MujocoPlant:
         yaw = _yaw(d.qpos[3:7])
         # unwrap: the base turns far less than pi per control period
         self._phi += math.remainder(yaw - self._phi, 2.0 * math.pi)
+        if self.path_samples:
+            self.last_path = np.array(path, dtype=float).reshape(-1, 4)
         return np.array([d.qpos[0], d.qpos[1], self._phi])
+
+    def _step_sampled(
+        self, t0: float, steps: int, path: list[tuple[float, float, float, float]]
+    ) -> None:
+        """``steps`` physics steps from ``t0``, the pose recorded every few of them (the
+        same physics as one ``mj_step`` call of ``steps``)."""
+        d = self.data
+        h = self.dt / self.substeps
+        stride = max(1, self.substeps // self.path_samples)
+        done = 0
+        while done < steps:
+            n = min(stride, steps - done)
+            mujoco.mj_step(self.model, d, n)
+            done += n
+            phi = self._phi + math.remainder(_yaw(d.qpos[3:7]) - self._phi, 2.0 * math.pi)
+            path.append((t0 + done * h, float(d.qpos[0]), float(d.qpos[1]), phi))
 
     def _segments(self, t: float) -> list[tuple[float, int]]:
         """``(start time, physics steps)`` of the parts of the period ``[t, t + dt)`` between

@@ -8,17 +8,22 @@ figures work unchanged whichever plant is used:
   ``t`` and returns the true pose after it; a fault acts from its onset (a period containing an
   onset is integrated in two parts);
 * ``last_omega_actual`` holds the wheel speeds the wheels really turned at over that step.
+
+A plant may also record the pose *within* each period (:class:`PathSampling`): with
+``path_samples = S > 0`` its ``last_path`` holds ``S`` poses ``[t, x, y, phi]`` spread over the
+period, its end included. The simulator asks for them when obstacles move, to check the
+clearance between control steps.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from omnifault.model import FaultSchedule, RobotParams, body_twist, step_exact
+from omnifault.model import FaultSchedule, RobotParams, body_twist, se2_exp, step_exact
 from omnifault.sim.motors import Motors
 
 FloatArray = NDArray[np.float64]
@@ -31,6 +36,16 @@ class Plant(Protocol):
     def reset(self, q0: ArrayLike) -> None: ...
 
     def step(self, omega_cmd: ArrayLike, t: float) -> FloatArray: ...
+
+
+@runtime_checkable
+class PathSampling(Protocol):
+    """A plant that can record its pose within each control period."""
+
+    #: poses recorded per :meth:`Plant.step` (0: none)
+    path_samples: int
+    #: ``(path_samples, 4)``: ``[t, x, y, phi]`` within the last step, its end included
+    last_path: FloatArray
 
 
 class KinematicPlant:
@@ -101,6 +116,8 @@ class KinematicPlant:
         self.q = np.zeros(3)
         self.last_omega_actual = np.zeros(self.n_wheels)
         self.last_slip = np.zeros(self.n_wheels)
+        self.path_samples = 0
+        self.last_path = np.zeros((0, 4))
 
     def reset(self, q0: ArrayLike) -> None:
         self.q = np.asarray(q0, dtype=float).copy()
@@ -117,6 +134,8 @@ class KinematicPlant:
         rolling = self._rolling_share(cmd)
         q = self.q
         actual_sum = np.zeros(self.n_wheels)
+        samples = t + self.dt * np.arange(1, self.path_samples + 1) / max(self.path_samples, 1)
+        path = []
         for t0, h in self._segments(t):
             driven = self.motors.advance(cmd, h)
             gamma, offset = self.faults.vectors(t0)
@@ -124,11 +143,27 @@ class KinematicPlant:
             if noise is not None:
                 # a locked or stuck wheel does not jitter: its speed is set by the fault
                 actual = actual + noise * (gamma > 0)
+            if self.path_samples:
+                path.append(self._sample_segment(q, actual * rolling, t0, h, samples))
             q = np.asarray(step_exact(self.params, q, actual * rolling, h), dtype=float)
             actual_sum += actual * h
+        if self.path_samples:
+            self.last_path = np.vstack(path)
+            self.last_path[-1, 1:] = q
         self.last_omega_actual = actual if h == self.dt else actual_sum / self.dt
         self.q = q
         return self.q.copy()
+
+    def _sample_segment(
+        self, q: FloatArray, omega: FloatArray, t0: float, h: float, samples: FloatArray
+    ) -> FloatArray:
+        """Poses ``[t, x, y, phi]`` at the sample times in ``(t0, t0 + h]``, on the exact
+        motion of the segment (the twist of ``omega`` held from pose ``q``)."""
+        ts = samples[(samples > t0 + 1e-9) & (samples <= t0 + h + 1e-9)]
+        if not ts.size:
+            return np.zeros((0, 4))
+        poses = np.asarray(se2_exp(q, body_twist(self.params, omega), ts - t0)).reshape(3, -1)
+        return np.column_stack([ts, poses.T])
 
     def _rolling_share(self, cmd: FloatArray) -> FloatArray | float:
         """Part of each wheel's speed that rolls the base: its radius error and, with slip,

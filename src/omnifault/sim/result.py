@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from omnifault.model import Fault, Obstacle, RobotParams
+from omnifault.model import Fault, Obstacle, RobotParams, obstacle_positions
 from omnifault.sim.metrics import MissionMetrics
 from omnifault.sim.mission import Mission
 from omnifault.sim.trace import Trace
@@ -105,6 +105,15 @@ class SimResult(Trace):
         return list(self.mission.obstacles)
 
     @property
+    def moving_obstacles(self) -> list[Obstacle]:
+        """The obstacles that move (in ``obstacle_forecast`` order)."""
+        return list(self.mission.moving_obstacles)
+
+    def obstacle_positions(self, t: ArrayLike) -> FloatArray:
+        """True centres ``(K, M, 2)`` [m] of every obstacle at the times ``(K,)`` [s]."""
+        return obstacle_positions(self.obstacles, t)
+
+    @property
     def faults(self) -> list[Fault]:
         return list(self.mission.faults.faults)
 
@@ -158,6 +167,9 @@ class SimResult(Trace):
         pred = np.asarray(self.predicted)
         if pred.ndim != 3 or pred.shape[0] != K or pred.shape[2] != 3:
             raise _shape_error("predicted", pred, f"({K}, N+1, 3)")
+        fc = np.asarray(self.obstacle_forecast)
+        if fc.ndim != 4 or fc.shape[0] != K or fc.shape[3] != 2:
+            raise _shape_error("obstacle_forecast", fc, f"({K}, M, N+1, 2)")
         q = np.asarray(self.q_true)
         if not np.all(np.isfinite(q)):
             bad = int(np.flatnonzero(~np.all(np.isfinite(q), axis=1))[0])
@@ -191,6 +203,15 @@ class SimResult(Trace):
         cols["solver_status"] = self.solver_status
         cols["clearance_m"] = self.clearance
         cols["tracking_error_m"] = self.tracking_error
+        moving = [i for i, o in enumerate(self.obstacles) if o.moving]
+        if moving:
+            true = self.obstacle_positions(self.t)
+            est = self.obstacle_forecast
+            for m, i in enumerate(moving):
+                cols[f"obstacle{i}_x"], cols[f"obstacle{i}_y"] = true[:, i, 0], true[:, i, 1]
+                have = est.shape[1] > m and est.shape[2] > 0
+                for a, name in enumerate(("x", "y")):
+                    cols[f"obstacle{i}_{name}_est"] = est[:, m, 0, a] if have else np.nan
         return pd.DataFrame(cols)
 
     def save(self, out_dir: str | Path) -> list[Path]:

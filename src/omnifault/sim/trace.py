@@ -37,6 +37,9 @@ class Trace:
         those within its reach it had no room for
     decided_kind : (K,) fault model the detector holds for the decided wheel ("" while healthy;
         locked, stuck, partial or free)
+    obstacle_forecast : (K, M, N+1, 2) where the controller predicted the ``M`` moving obstacles
+        over its horizon at each step (NaN where it did not; ``(K, 0, 0, 2)`` without moving
+        obstacles)
     """
 
     t: FloatArray
@@ -55,6 +58,7 @@ class Trace:
     obstacles_dropped: NDArray[np.int64]
     solver_status: list[str]
     decided_kind: list[str]
+    obstacle_forecast: FloatArray
 
     @classmethod
     def allocate(cls, steps: int, n_wheels: int, n_hypotheses: int, horizon: int = 0) -> Trace:
@@ -76,6 +80,7 @@ class Trace:
             waypoint_index=np.zeros(K, dtype=np.int64),
             obstacles_considered=np.zeros(K, dtype=np.int64),
             obstacles_dropped=np.zeros(K, dtype=np.int64), solver_status=[], decided_kind=[],
+            obstacle_forecast=np.full((K, 0, 0, 2), np.nan),
         )  # fmt: skip
 
     def record(self, k: int, t: float, q: FloatArray, s: ControlStep) -> None:
@@ -99,6 +104,26 @@ class Trace:
         self.obstacles_dropped[k] = s.obstacles_dropped
         self.solver_status.append(s.status)
         self.decided_kind.append(s.kind)
+        if s.obstacle_forecast is not None:
+            c = s.obstacle_forecast.centres
+            if self.obstacle_forecast.shape[1:3] != c.shape[:2]:
+                self._grow_forecast(c.shape[0], c.shape[1])
+            self.obstacle_forecast[k] = c
+
+    def _grow_forecast(self, count: int, length: int) -> None:
+        """Room for forecasts of ``count`` obstacles over ``length`` stages."""
+        K = self.obstacle_forecast.shape[0]
+        values = K * count * length * 2
+        if values > MAX_LOG_VALUES:
+            raise MemoryError(
+                f"logging {K} forecasts of {count} obstacles over {length} stages would need "
+                f"{values * 8 / 2**30:.1f} GiB; shorten the mission or the horizon"
+            )
+        old = self.obstacle_forecast
+        grown = np.full((K, count, length, 2), np.nan)
+        m, n = min(old.shape[1], count), min(old.shape[2], length)
+        grown[:, :m, :n] = old[:, :m, :n]
+        self.obstacle_forecast = grown
 
     def _grow_predicted(self, length: int) -> None:
         """Room for plans of ``length`` poses (the first plan, or a longer one)."""
@@ -130,5 +155,5 @@ class Trace:
             waypoint_index=self.waypoint_index[sl],
             obstacles_considered=self.obstacles_considered[sl],
             obstacles_dropped=self.obstacles_dropped[sl], solver_status=self.solver_status[:k_end],
-            decided_kind=self.decided_kind[:k_end],
+            decided_kind=self.decided_kind[:k_end], obstacle_forecast=self.obstacle_forecast[sl],
         )  # fmt: skip
