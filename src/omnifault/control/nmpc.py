@@ -301,15 +301,17 @@ class NMPC:
         buf.obs[:] = (_FAR, _FAR, 0.0)
         buf.obs_on[:] = 0
         n_static = len(self._obstacles)
-        for slot, j in enumerate(ids):
-            if j < 0:
-                continue
-            if j < n_static:
-                buf.obs[:, slot] = (self._centres[j, 0], self._centres[j, 1], self._radii[j])
-            else:
-                buf.obs[:, slot, :2] = self._mv_centres[j - n_static]
-                buf.obs[:, slot, 2] = self._mv_radii[j - n_static]
-            buf.obs_on[slot] = 1
+        slots = np.arange(ids.size)
+        st = slots[(ids >= 0) & (ids < n_static)]
+        for slot in st:
+            j = ids[slot]
+            buf.obs[:, slot] = (self._centres[j, 0], self._centres[j, 1], self._radii[j])
+        mv = slots[ids >= n_static]
+        if mv.size:
+            j = ids[mv] - n_static
+            buf.obs[:, mv, :2] = self._mv_centres[j].transpose(1, 0, 2)
+            buf.obs[:, mv, 2] = self._mv_radii[j].T
+        buf.obs_on[: ids.size] = ids >= 0
 
     def _step_reach(self, offset: FloatArray) -> float:
         """How far the robot may move in one stage [m]: ``dt`` times the top speed (wheel
@@ -503,9 +505,20 @@ class NMPC:
         self, r: FloatArray, xv: FloatArray, chosen: NDArray[np.intp],
         guide: FloatArray | None, clearance: float,
     ) -> FloatArray:  # fmt: skip
-        """The shaping around static and moving obstacles: every reference point keeps clear
-        of each obstacle where it is predicted at that point's stage."""
+        """The shaping around static and slow moving obstacles: every reference point keeps
+        clear of each obstacle where it is predicted at that point's stage. A mover at least as
+        fast as ``path_speed`` is left to the per-stage constraints: it cannot hold the robot up
+        the way a static or slower one in its way does, and bending the reference around its
+        changing prediction at every step only unsettles the plan."""
         n_static = len(self._obstacles)
+        fast = np.zeros(chosen.size, dtype=bool)
+        moving = chosen >= n_static
+        speed = np.hypot(*self._mv_velocities[chosen[moving] - n_static].T)
+        fast[moving] = speed >= self.settings.path_speed
+        self._sides[chosen[fast]] = 0
+        chosen = chosen[~fast]
+        if not chosen.size:
+            return r
         stages = self.N + 1
         centres = np.empty((chosen.size, stages, 2))
         radii = np.empty((chosen.size, stages))

@@ -137,8 +137,15 @@ def assign_slots(previous: IndexArray, chosen: IndexArray) -> IndexArray:
     >>> assign_slots(np.array([4, 7, -1]), np.array([2, 7])).tolist()
     [2, 7, -1]
     """
-    out = np.where(np.isin(previous, chosen), previous, -1)
-    new = chosen[~np.isin(chosen, out)]
-    free = np.flatnonzero(out < 0)[: new.size]
-    out[free] = new
-    return out
+    # a handful of slots: plain Python sets beat numpy's isin by far here
+    keep = set(chosen.tolist())
+    out = [j if j in keep else -1 for j in previous.tolist()]
+    placed = set(out)
+    new = iter([j for j in chosen.tolist() if j not in placed])
+    for i, j in enumerate(out):
+        if j < 0:
+            nxt = next(new, None)
+            if nxt is None:
+                break
+            out[i] = nxt
+    return np.array(out, dtype=np.intp)
