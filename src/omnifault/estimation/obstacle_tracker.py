@@ -159,15 +159,47 @@ class ObstacleTracker:
         zz = np.asarray(z, dtype=float).reshape(self.count, 2)
         seen = np.isfinite(zz).all(axis=1)
         old = self.started.copy()
-        F, Q = self._F, self._Q
-        self.x[old] = self.x[old] @ F.T
-        self.P[old] = F @ self.P[old] @ F.T + Q
         self.y[:] = np.nan
         self.nis[:] = np.nan
+        if old.all():  # the usual step: every track runs (no copies of the subsets)
+            self._predict(self.x, self.P)
+            if seen.all():
+                self._update_all(zz)
+                return
+        elif old.any():
+            x, P = self.x[old], self.P[old]
+            self._predict(x, P)
+            self.x[old], self.P[old] = x, P
         upd = old & seen
         if upd.any():
             self._update(upd, zz)
         self._start(seen & ~old, zz)
+
+    def _predict(self, x: FloatArray, P: FloatArray) -> None:
+        """``x <- F x``, ``P <- F P F^T + Q`` in place."""
+        x[:, :2] += self.dt * x[:, 2:]
+        P[:] = self._F @ P @ self._F.T + self._Q
+
+    def _update_all(self, z: FloatArray) -> None:
+        """The Joseph-form update of every track: with ``H = [I 0]``,
+        ``(I - K H) P (I - K H)^T = X - X_{:, :2} K^T`` for ``X = P - K P_{:2, :}``, and the
+        2 x 2 innovation covariances inverted in closed form."""
+        P = self.P
+        S = P[:, :2, :2] + self._R
+        det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
+        Sinv = np.empty_like(S)
+        Sinv[:, 0, 0], Sinv[:, 1, 1] = S[:, 1, 1] / det, S[:, 0, 0] / det
+        Sinv[:, 0, 1], Sinv[:, 1, 0] = -S[:, 0, 1] / det, -S[:, 1, 0] / det
+        K = P[:, :, :2] @ Sinv  # (M, 4, 2)
+        y = z - self.x[:, :2]
+        self.x += (K @ y[:, :, None])[:, :, 0]
+        Kt = K.transpose(0, 2, 1)
+        X = P - K @ P[:, :2, :]
+        self.P = X - X[:, :, :2] @ Kt + self._R[0, 0] * (K @ Kt)
+        self.y[:] = y
+        self.S[:] = S
+        Sy = (Sinv @ y[:, :, None])[:, :, 0]
+        self.nis[:] = (y * Sy).sum(axis=1)
 
     def _update(self, upd: NDArray[np.bool_], z: FloatArray) -> None:
         P = self.P[upd]
@@ -202,19 +234,24 @@ class ObstacleTracker:
         if N < 0:
             raise ValueError(f"horizon must be >= 0 stages, got {horizon!r}")
         idx = np.flatnonzero(self.started)
-        x, P = self.x[idx], self.P[idx]
-        tau = np.arange(N + 1) * self.dt
+        every = idx.size == self.count
+        x = self.x if every else self.x[idx]
+        P = self.P if every else self.P[idx]
+        radii = self.radii if every else self.radii[idx]
         if mode == "none":
             centres = np.repeat(x[:, None, :2], N + 1, axis=1)
-            sigma = np.repeat(_largest_std(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1])[:, None], N + 1, 1)
-            return ObstacleForecast(centres, sigma, self.radii[idx])
+            sd = _largest_std(P[:, 0, 0], P[:, 0, 1], P[:, 1, 1])
+            return ObstacleForecast(centres, np.repeat(sd[:, None], N + 1, axis=1), radii)
+        tau = np.arange(N + 1) * self.dt
         centres = x[:, None, :2] + tau[None, :, None] * x[:, None, 2:]
-        t1, t2 = tau[None, :], tau[None, :] ** 2
-        growth = self.accel_noise**2 * tau[None, :] ** 3 / 3.0
+        # Sigma(tau) = P_pp + tau (P_pv + P_vp) + tau^2 P_vv + q^2 tau^3 / 3 I, per entry
+        lin = P[:, :2, 2:] + P[:, 2:, :2]  # P_pv + P_vp, (M, 2, 2)
+        quad = P[:, 2:, 2:]
+        growth = self.accel_noise**2 * tau**3 / 3.0
+        t1, t2 = tau[None, :], (tau * tau)[None, :]
 
-        def cov(i: int, j: int) -> FloatArray:
-            pp, pv = P[:, i, j][:, None], (P[:, i, j + 2] + P[:, i + 2, j])[:, None]
-            return pp + t1 * pv + t2 * P[:, i + 2, j + 2][:, None]
+        def entry(i: int, j: int) -> FloatArray:
+            return P[:, i, j, None] + t1 * lin[:, i, j, None] + t2 * quad[:, i, j, None]
 
-        sigma = _largest_std(cov(0, 0) + growth, cov(0, 1), cov(1, 1) + growth)
-        return ObstacleForecast(centres, sigma, self.radii[idx])
+        sigma = _largest_std(entry(0, 0) + growth, entry(0, 1), entry(1, 1) + growth)
+        return ObstacleForecast(centres, sigma, radii)
