@@ -11,8 +11,10 @@ begins: it was *unavoidable* when the obstacle closed in faster than the robot c
 away from it, i.e. the obstacle's velocity towards the robot (along the line of centres)
 exceeds the robot's top speed in that direction under its true fault at that moment
 (:func:`escape_speed`: every working wheel at its speed bound, the fault's gamma and stuck
-offsets applied, at the robot's heading then). Such a contact is reported as unavoidable,
-not as a failure of the planner; every other one is the planner's.
+offsets applied, at the robot's heading then), moving into none of the other obstacles it
+is (within :data:`CORNER_GAP` of) touching: a robot chased into a corner cannot back away
+at all. Such a contact is reported as unavoidable, not as a failure of the planner; every
+other one is the planner's.
 """
 
 from __future__ import annotations
@@ -21,11 +23,16 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import linprog
 
 from omnifault.model import RobotParams, body_twist, clearance_at
 from omnifault.sim.mission import Mission
 
 FloatArray = NDArray[np.float64]
+
+#: An obstacle closer than this [m] to the robot's footprint blocks the robot's motion
+#: towards it when the escape from another one is measured.
+CORNER_GAP = 0.05
 
 
 def escape_speed(
@@ -34,25 +41,45 @@ def escape_speed(
     direction: ArrayLike,
     gamma: ArrayLike | None = None,
     offset: ArrayLike | None = None,
+    blocked: ArrayLike | None = None,
 ) -> float:
     """Top speed [m/s] of the base along a world ``direction`` (unit vector) at heading
     ``phi`` [rad], every wheel within ``params.max_wheel_speed`` and the fault vectors
-    ``gamma``, ``offset`` applied (the speed is linear in the wheel speeds, so the best is at a
-    corner of the box).
+    ``gamma``, ``offset`` applied. ``blocked`` ``(B, 2)`` are unit vectors (from an obstacle
+    the robot touches towards the robot) the velocity must not point against.
+
+    The speed is linear in the wheel speeds: without ``blocked`` the best is a corner of the
+    box, with it a small linear programme (SciPy's HiGHS).
 
     >>> round(escape_speed(RobotParams(), 0.0, [0.0, 1.0]), 4)        # healthy, along +y
-    1.1547
+    1.3333
     >>> round(escape_speed(RobotParams(), 0.0, [0.0, 1.0], [1, 1, 0]), 4)   # wheel 3 locked
-    0.7698
+    1.0
+    >>> escape_speed(RobotParams(), 0.0, [0.0, 1.0], blocked=[[0.0, -1.0]])   # a wall ahead
+    0.0
     """
     n = params.n_wheels
     g = np.ones(n) if gamma is None else np.asarray(gamma, dtype=float)
     o = np.zeros(n) if offset is None else np.asarray(offset, dtype=float)
     J = np.column_stack([body_twist(params, e) for e in np.eye(n)])[:2]  # body vx, vy per wheel
-    d = np.asarray(direction, dtype=float)
     c, s = np.cos(phi), np.sin(phi)
-    along = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]]) @ J  # (n,)
-    return float(params.max_wheel_speed * np.abs(along * g).sum() + along @ o)
+
+    def along(d: ArrayLike) -> FloatArray:  # world direction -> speed per actual wheel speed
+        dv = np.asarray(d, dtype=float)
+        return np.array([c * dv[0] + s * dv[1], -s * dv[0] + c * dv[1]]) @ J
+
+    a = along(direction)
+    umax = params.max_wheel_speed
+    walls = np.zeros((0, 2)) if blocked is None else np.asarray(blocked, dtype=float)
+    if not len(walls):
+        return float(umax * np.abs(a * g).sum() + a @ o)
+    # actual wheel speed w = g * cmd + o with |cmd| <= umax; each wall: along(n_b) . w >= 0
+    B = np.array([along(nb) for nb in walls.reshape(-1, 2)])
+    res = linprog(-(a * g), A_ub=-(B * g), b_ub=B @ o, bounds=[(-umax, umax)] * n,
+                  method="highs")  # fmt: skip
+    if not res.success:  # the walls leave no motion at all
+        return 0.0
+    return float(max(a @ (g * res.x + o), 0.0))
 
 
 @dataclass(frozen=True)
@@ -130,10 +157,23 @@ class EncounterMonitor:
         n = rel / dist if dist > 1e-12 else np.array([1.0, 0.0])
         closing = float(o.velocities([t])[0] @ n) if o.moving else 0.0
         gamma, offset = self.mission.faults.vectors(t)
-        esc = escape_speed(self.mission.params, phi, n, gamma, offset)
+        esc = escape_speed(self.mission.params, phi, n, gamma, offset, self._walls(j, t, x, y))
         hit = Contact(j, t, closing, esc, closing > esc)
         self._episode_unavoidable[j] = hit.unavoidable
         self.contacts.append(hit)
+
+    def _walls(self, j: int, t: float, x: float, y: float) -> FloatArray:
+        """Unit vectors from every other obstacle within :data:`CORNER_GAP` of the footprint
+        at time ``t`` towards the robot at ``(x, y)``."""
+        others = [o for i, o in enumerate(self.obstacles) if i != j]
+        if not others:
+            return np.zeros((0, 2))
+        p = np.array([[x, y]])
+        gap = clearance_at(p, [t], others, self.mission.footprint_radius)[0]
+        near = [o for o, g in zip(others, gap, strict=True) if g < CORNER_GAP]
+        rel = np.array([p[0] - o.position(t) for o in near]).reshape(-1, 2)
+        norm = np.hypot(rel[:, 0], rel[:, 1])
+        return rel[norm > 1e-12] / norm[norm > 1e-12, None]
 
     @property
     def clearance(self) -> FloatArray:

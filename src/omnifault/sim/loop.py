@@ -320,6 +320,7 @@ class Simulator:
             hypotheses=list(ctrl.hypotheses), clearance=clear, tracking_error=track,
             q_end=np.array(q_end, dtype=float), metrics=metrics,
             scenario=sc.model_dump(mode="json"), **tr.columns(),
+            contacts=list(monitor.contacts) if monitor is not None else [],
         )
 
 

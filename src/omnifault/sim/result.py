@@ -12,6 +12,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from omnifault.model import Fault, Obstacle, RobotParams, obstacle_positions
+from omnifault.sim.encounters import Contact
 from omnifault.sim.metrics import MissionMetrics
 from omnifault.sim.mission import Mission
 from omnifault.sim.trace import Trace
@@ -63,6 +64,9 @@ class SimResult(Trace):
         What ``metrics.json`` holds.
     scenario : dict
         The validated scenario (as in its file).
+    contacts : list of Contact
+        With moving obstacles: every contact episode, when it began and whether it was
+        unavoidable (:mod:`omnifault.sim.encounters`); empty otherwise.
     """
 
     mission: Mission
@@ -75,6 +79,7 @@ class SimResult(Trace):
     q_end: FloatArray
     metrics: MissionMetrics
     scenario: dict[str, Any] = field(default_factory=dict)
+    contacts: list[Contact] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.check()
