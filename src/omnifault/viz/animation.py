@@ -40,6 +40,7 @@ from omnifault.viz._common import (
     style_context,
     wheel_colors,
 )
+from omnifault.viz._movers import FORECAST_COLOR, MOVER_COLOR, MoverArtists, mover_extent
 from omnifault.viz._robot import WHEEL_COLOR, RobotGlyph, wheel_centers, wheel_size
 from omnifault.viz.plots import _draw_map
 
@@ -113,7 +114,8 @@ class FrameRenderer:
             left, bottom = 62 / self.width, (self.height - 46 - side) / self.height
             ax = fig.add_axes((left, bottom, side / self.width, side / self.height))
             self.ax = ax
-            _draw_map(ax, result, legend=True)
+            _draw_map(ax, result, legend=True, movers=False)
+            self.movers = MoverArtists(ax, result)
             self._set_limits()
             ax.set_aspect("equal", adjustable="box")
             ax.set_xlabel("x [m]")
@@ -148,6 +150,7 @@ class FrameRenderer:
         self._background = self.canvas.copy_from_bbox(fig.bbox)
         # blit order: the horizon over the body (it starts at the robot), under the wheels
         self._dynamic = [
+            *self.movers.artists,
             *self.path_lines,
             self.fault_marker,
             self.detect_marker,
@@ -165,8 +168,16 @@ class FrameRenderer:
         pts = [self._q[:, :2], reference_path(r)]
         fp = float(r.footprint_radius)
         for o in r.obstacles:
+            if o.moving:
+                continue
             rr = o.radius + fp
             pts.append(np.array([[o.x - rr, o.y - rr], [o.x + rr, o.y + rr]]))
+        movers = mover_extent(r)
+        if movers.size:
+            # the movers' paths may run far off: keep them in view only near the robot's area
+            near = np.vstack(pts)
+            lo_n, hi_n = near.min(axis=0) - 2.0, near.max(axis=0) + 2.0
+            pts.append(np.clip(movers, lo_n, hi_n))
         allp = np.vstack(pts)
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         pad = 1.6 * r.params.body_radius + wheel_size(r.params)[0] + 0.15
@@ -182,6 +193,9 @@ class FrameRenderer:
             labels.append(f"path: {mode_label(m)}")
         handles.append(Line2D([], [], color=PREDICTION_COLOR, lw=1.3, marker=".", ms=3.5))
         labels.append("NMPC prediction")
+        for h, text in self.movers.legend_entries():
+            handles.append(h)
+            labels.append(text)
         if self._events:
             handles.append(Patch(facecolor=FAULT_COLOR, edgecolor="black", lw=0.5))
             labels.append("failed wheel")
@@ -236,6 +250,7 @@ class FrameRenderer:
         else:
             self.prediction.set_data(pred[:, 0], pred[:, 1])
         self.robot.update(q, self.wheel_colors(k))
+        self.movers.update(k)
         self.time_text.set_text(f"t = {float(r.t[k]):.1f} s")
         m = int(r.decided_mode[k])
         text = f"decided: {mode_label(m)}"
@@ -257,8 +272,8 @@ class FrameRenderer:
 
 def _palette_image(frames: list[NDArray[np.uint8]]) -> Image.Image:
     """One 255-colour palette for all frames, so that no colour flickers between frames."""
-    key = [FAULT_COLOR, HEALTHY_COLOR, DETECT_COLOR, PREDICTION_COLOR, *WHEEL_COLORS,
-           *EXTRA_COLORS, "#ffffff", "#000000"]  # fmt: skip
+    key = [FAULT_COLOR, HEALTHY_COLOR, DETECT_COLOR, PREDICTION_COLOR, MOVER_COLOR,
+           FORECAST_COLOR, *WHEEL_COLORS, *EXTRA_COLORS, "#ffffff", "#000000"]  # fmt: skip
     swatch = np.array([[np.round(np.array(to_rgba(c)[:3]) * 255) for c in key]], dtype=np.uint8)
     width = frames[0].shape[1]
     swatch = np.repeat(np.repeat(swatch, 8, axis=0), max(1, width // len(key)), axis=1)
@@ -287,7 +302,8 @@ def animate(
     Each frame shows the robot body (circle of ``params.body_radius``) with its wheels at the
     mounting angles (the failed wheel red from its fault onset on), the driven path so far
     coloured by decided mode, the NMPC's predicted horizon ``result.predicted[k]``, the
-    waypoints and the obstacles.
+    waypoints and the obstacles; a moving obstacle where it truly is, with the last seconds
+    of its track faded and the controller's forecast of it over the horizon.
 
     Parameters
     ----------

@@ -214,6 +214,18 @@ def _layouts(df: pd.DataFrame) -> list[dict[str, Any]]:
     return out
 
 
+def _layout_moving(o: dict[str, Any]) -> bool:
+    return any(o.get(k) is not None for k in ("vx", "vy", "path"))
+
+
+def _layout_centre(o: dict[str, Any]) -> tuple[float, float]:
+    """Where an obstacle of a sampled layout is drawn: its ``x, y`` (a moving one: where it
+    passes at ``at_time``), or a path's first knot."""
+    if o.get("path"):
+        return float(o["path"][0][1]), float(o["path"][0][2])
+    return float(o["x"]), float(o["y"])
+
+
 def plot_trajectories(
     df: pd.DataFrame, controller: str | None = None, ax: Axes | None = None
 ) -> Axes:
@@ -221,7 +233,8 @@ def plot_trajectories(
 
     Obstacles are drawn from each row's sampled layout, translucently, so jittered obstacles
     show as a blur; the first row's obstacles are outlined, with their footprint-inflated
-    outline dashed. Waypoints are the first row's, numbered; every row's start is a dot.
+    outline dashed (a moving obstacle: dotted, where it passes at its ``at_time``, or at its
+    path's first knot). Waypoints are the first row's, numbered; every row's start is a dot.
     """
     _need(df, ["controller", "status"], "plot_trajectories")
     ax = _ax(ax, (7.0, 6.0))
@@ -231,7 +244,8 @@ def plot_trajectories(
     obs_all = []
     for lay in layouts:
         for o in lay.get("obstacles") or []:
-            key = (round(o["x"], 3), round(o["y"], 3), round(o["radius"], 3))
+            x, y = _layout_centre(o)
+            key = (round(x, 3), round(y, 3), round(o["radius"], 3))
             if key not in seen:
                 seen.add(key)
                 obs_all.append(key)
@@ -242,10 +256,12 @@ def plot_trajectories(
     if layouts:
         fp = float(layouts[0].get("footprint_radius") or 0.0)
         for o in layouts[0].get("obstacles") or []:
-            ax.add_patch(Circle((o["x"], o["y"]), o["radius"], fill=False,
-                                edgecolor=OBSTACLE_EDGE, lw=1.0, zorder=2))
-            if fp > 0:
-                ax.add_patch(Circle((o["x"], o["y"]), o["radius"] + fp, fill=False,
+            centre = _layout_centre(o)
+            moving = _layout_moving(o)
+            ax.add_patch(Circle(centre, o["radius"], fill=False, edgecolor=OBSTACLE_EDGE,
+                                lw=1.0, ls=":" if moving else "-", zorder=2))  # fmt: skip
+            if fp > 0 and not moving:
+                ax.add_patch(Circle(centre, o["radius"] + fp, fill=False,
                                     edgecolor=OBSTACLE_EDGE, ls="--", lw=0.8, zorder=2))
         wps = np.asarray([w[:2] for w in layouts[0].get("waypoints") or []], dtype=float)
         if wps.size:

@@ -39,6 +39,7 @@ from omnifault.viz._common import (
     wheel_color,
     wheel_colors,
 )
+from omnifault.viz._movers import draw_movers
 from omnifault.viz._robot import RobotGlyph
 
 if TYPE_CHECKING:
@@ -85,10 +86,14 @@ def _title(result: SimResult) -> str:
     return f"{result.scenario_name}: {result.controller} ({result.status})"
 
 
-def _draw_map(ax: Axes, result: SimResult, legend: bool = True) -> None:
-    """Obstacles with their footprint-inflated outline, reference polyline, numbered waypoints."""
+def _draw_map(ax: Axes, result: SimResult, legend: bool = True, movers: bool = True) -> None:
+    """Obstacles with their footprint-inflated outline, reference polyline, numbered waypoints;
+    the moving obstacles' faded trails (``movers``; the animation moves them itself)."""
     fp = float(result.footprint_radius)
-    for i, o in enumerate(result.obstacles):
+    static = [o for o in result.obstacles if not o.moving]
+    if movers:
+        draw_movers(ax, result, legend)
+    for i, o in enumerate(static):
         ax.add_patch(
             Circle(
                 (o.x, o.y),
