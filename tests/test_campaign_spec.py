@@ -83,8 +83,8 @@ def test_expand_and_set_paths():
 
 
 @pytest.mark.parametrize("path, needle", [
-    ("noise.pose_sd", "no field 'pose_sd' (fields: dropout, latency_steps, outlier_heading, "
-     "outlier_position, outlier_prob, pose_std, seed, wheel_std)"),
+    ("noise.pose_sd", "no field 'pose_sd' (fields: dropout, latency_steps, obstacle_std, "
+     "outlier_heading, outlier_position, outlier_prob, pose_std, seed, wheel_std)"),
     ("faults[1].wheel", "faults has 1 element(s), index 1 does not exist"),
     ("dt.x", "dt is a float value"),
     ("start.x", "start is a list"),
