@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from omnifault.control import NMPC, NMPCSettings, StepInfo, is_degraded, tracking_weights
 from omnifault.control.ipopt_backend import IpoptBackend
 from omnifault.control.reference import shape_around_obstacles
-from omnifault.model import Obstacle, RobotParams, step_exact
+from omnifault.model import Obstacle, ObstacleForecast, RobotParams, step_exact
 
 FloatArray = NDArray[np.float64]
 
@@ -100,6 +100,10 @@ class RecordingPlanner:
 
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
         self.planner.set_obstacles(obstacles)
+
+    def set_obstacle_forecast(self, forecast: ObstacleForecast | None) -> None:
+        """Passed on (the recorded planner must take forecasts: the NMPC does)."""
+        self.planner.set_obstacle_forecast(forecast)
 
     def make_step(
         self, x: ArrayLike, ref: ArrayLike, gamma: ArrayLike, offset: ArrayLike | None = None

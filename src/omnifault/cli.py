@@ -162,6 +162,10 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
     "mujoco-rollers": (
         "mujoco_rollers.py", "Roller wheel model against the capsule one: tables, missions, cost."
     ),
+    "moving-obstacles": (
+        "moving_obstacles.py",
+        "Moving obstacles: the campaign with and without prediction, solve time, unavoidable.",
+    ),
 }
 
 
