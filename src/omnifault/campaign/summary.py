@@ -9,7 +9,10 @@ Definitions (per controller; rows with status ``error`` are counted, then left o
 
 * success: status ``completed``; rate over the finished (non-error) rows with a 95 % Wilson
   score interval;
-* collisions: rows with at least one step of negative clearance (and the total of such steps);
+* collisions: rows with at least one step of negative clearance (and the total of such steps),
+  and how many of them collided only unavoidably (every collision step's contacts classified
+  unavoidable, ``collisions_unavoidable``: an obstacle closing in faster than the robot could
+  move away);
 * end of a run: ``time_to_goal_s`` when it completed, else ``solver_steps * dt``;
 * an *active* fault: the first fault's onset is before the end of its run; detection rate,
   delays and the isolation confusion matrix use the rows with an active fault (and a detection
@@ -152,9 +155,11 @@ def summarize_controller(df: pd.DataFrame, n_wheels: int) -> dict[str, Any]:
     out["status_counts"] = {str(k): int(v) for k, v in fstatus.value_counts().sort_index().items()}
     out["success"] = _rate(int((fstatus == "completed").sum()), len(fin))
     coll = numeric(fin, "collisions").fillna(0)
+    unavoidable = numeric(fin, "collisions_unavoidable").fillna(0)
     out["collisions"] = {
         **_rate(int((coll > 0).sum()), len(fin)),
         "total_steps": int(coll.sum()),
+        "unavoidable_rows": int(((coll > 0) & (unavoidable >= coll)).sum()),
         "min_clearance_m": _q(numeric(fin, "min_clearance_m"), (5, 50)),
     }
     wr, wt = numeric(fin, "waypoints_reached"), numeric(fin, "waypoints_total")
@@ -333,6 +338,7 @@ def render_report(summary: dict[str, Any], figures: Sequence[str] = ()) -> str:
     row("mission success", lambda s: _pct_ci(s["success"]))
     row("status", lambda s: ", ".join(f"{k} {v}" for k, v in s["status_counts"].items()) or "–")
     row("runs with a collision", lambda s: _pct_ci(s["collisions"]))
+    row("... of them unavoidable", lambda s: str(s["collisions"].get("unavoidable_rows", 0)))
     row("min clearance p5 / median [m]", lambda s: (
         f"{_fmt(s['collisions']['min_clearance_m']['p05'])} / "
         f"{_fmt(s['collisions']['min_clearance_m']['median'])}"))
