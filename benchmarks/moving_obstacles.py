@@ -21,12 +21,19 @@ API (campaigns through :mod:`omnifault.campaign`, every closed loop the package'
    obstacles by a mover slower than itself, and a mover at 5 m/s against a robot with a locked
    wheel; and one it can (a 0.9 m/s mover from behind): the contacts and their classification.
 4. **built-ins** -- the eight moving-obstacle scenarios with both predictions.
+5. **CBF** (``--cbf``) -- the discrete-time control-barrier-function form of the obstacle
+   constraint, ``h_{k+1} >= (1 - lambda) h_k`` with ``h`` the stage's clearance to the slot's
+   disc, against the distance form ``h_k >= 0`` of the package, both solved by CasADi + Ipopt
+   (the NLP with the rows replaced, :class:`CbfIpoptBackend`; the package keeps the distance
+   form) on the built-ins and the first campaign draws, with prediction.
 
 Usage::
 
     python benchmarks/moving_obstacles.py                  # everything (~12 min on 2 cores)
     python benchmarks/moving_obstacles.py --runs 60        # a shorter campaign
     python benchmarks/moving_obstacles.py --skip-campaign --repeats 1
+    python benchmarks/moving_obstacles.py --skip-campaign --skip-solve-time --cbf
+    python benchmarks/moving_obstacles.py --skip-campaign --figures out/moving  # + figures
 
 Prints the tables and writes every figure to ``benchmarks/results/moving_obstacles.json``.
 """
@@ -45,13 +52,16 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import pandas as pd
 from drivers import RecordingPlanner
 from nmpc import standard_scenario
 
 from omnifault.config import Scenario, load_scenario, scenario_from_dict
-from omnifault.control import NMPCSettings
+from omnifault.control import NMPC, NMPCSettings
+from omnifault.control.ipopt_backend import IpoptBackend, nlpsol_options
+from omnifault.control.problem import DIST_EPS, OCPFunctions, build_nlp
 from omnifault.estimation import ObstacleTracker
 from omnifault.sim import NMPCController, Simulator
 
@@ -365,6 +375,117 @@ def run_builtins(names: Sequence[str] = BUILTINS, log: Log = print) -> dict[str,
     return out
 
 
+def write_figures(out_dir: Path, name: str = "crossing-fault", log: Log = print) -> list[Path]:
+    """``name`` with both predictions on one map, and the figures and animation of the run
+    with prediction (``omnifault.viz``)."""
+    from matplotlib.figure import Figure
+
+    from omnifault.viz import animate, plot_comparison, save_figures
+
+    sim = Simulator()
+    runs = []
+    for pred in PREDICTIONS:
+        d = load_scenario(name).model_dump(mode="json")
+        d["controller"]["obstacle_prediction"] = pred
+        runs.append(sim.run(scenario_from_dict(d), controller="fault-aware"))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig = Figure(figsize=(7.5, 6.5), layout="constrained")
+    plot_comparison(runs, fig.add_subplot(), labels=[f"prediction: {p}" for p in PREDICTIONS])
+    both = out_dir / f"{name}-predictions.png"
+    fig.savefig(both, dpi=150)
+    files = [both, *save_figures(runs[0], out_dir / name), *animate(runs[0], out_dir / name)]
+    log("figures: " + ", ".join(str(f) for f in files))
+    return files
+
+
+# --------------------------------------------------------------------------- 5. CBF
+def cbf_nlp(fns: OCPFunctions, N: int, decay: float) -> dict[str, ca.SX]:
+    """The package's NLP (:func:`omnifault.control.problem.build_nlp`) with each obstacle row
+    of stage ``k = 1..N`` replaced by ``h_k - (1 - decay) h_{k-1} >= -s`` (``h_k`` the
+    clearance of ``x_k`` to the slot's disc of stage ``k``; ``decay = 1``: the distance form)."""
+    nlp, lay, _, _ = build_nlp(fns, N)
+    nx, nu, m = fns.nx, fns.nu, fns.max_obstacles
+    w, p = nlp["x"], nlp["p"]
+    X = ca.reshape(w[: (N + 1) * nx], nx, N + 1)
+    S = w[(N + 1) * nx + N * nu :]
+    start = nx + 6 * (N + 1) + 2 * nu  # p = [x0, ref, qw, gamma, offset, obs, ...]
+    obs = ca.reshape(p[start : start + 3 * m * (N + 1)], 3, m * (N + 1))
+
+    def h(k: int) -> ca.SX:
+        o = obs[:, k * m : (k + 1) * m]
+        return ca.vertcat(*[ca.sqrt((X[0, k] - o[0, j]) ** 2 + (X[1, k] - o[1, j]) ** 2
+                                    + DIST_EPS**2) - o[2, j] for j in range(m)])  # fmt: skip
+
+    rows = ca.vertcat(*[h(k) - (1.0 - decay) * h(k - 1) for k in range(1, N + 1)])
+    n_eq = nx + N * nx
+    g = nlp["g"]
+    nlp["g"] = ca.vertcat(g[:n_eq], rows + S[: N * m], g[n_eq + N * m :])
+    return nlp
+
+
+class CbfIpoptBackend(IpoptBackend):
+    """:class:`IpoptBackend` on :func:`cbf_nlp` (same variables, rows, bounds and warm start)."""
+
+    def __init__(self, fns: OCPFunctions, settings: NMPCSettings, decay: float) -> None:
+        super().__init__(fns, settings)
+        self.name = f"ipopt-cbf{decay:g}"
+        _, _, _, hess = build_nlp(fns, settings.horizon)
+        nlp = cbf_nlp(fns, settings.horizon, decay)
+        self.solver = ca.nlpsol("omf_nlp_cbf", "ipopt", nlp,
+                                nlpsol_options(settings, "ipopt", "qrqp", hess))  # fmt: skip
+
+
+def cbf_scenarios(draws: int) -> list[Scenario]:
+    """The built-ins and the first ``draws`` runs of the campaign (prediction)."""
+    from omnifault.campaign import load_campaign
+
+    out = [load_scenario(n) for n in BUILTINS]
+    camp = load_campaign(CAMPAIGN)
+    out += [scenario_from_dict(camp.sample(i).scenario) for i in range(draws)]
+    return out
+
+
+def run_cbf(draws: int, decays: Sequence[float] = (1.0, 0.5, 0.2), log: Log = print
+            ) -> dict[str, Any]:  # fmt: skip
+    """Part 5: distance form (decay 1) against CBF forms, Ipopt, same scenarios."""
+    sim = Simulator()
+    scenarios = cbf_scenarios(draws)
+    out: dict[str, Any] = {"scenarios": len(scenarios), "draws": draws}
+    lines = [f"== 5. obstacle rows: distance form (decay 1) vs CBF h_k+1 >= (1 - decay) h_k, "
+             f"CasADi + Ipopt, {len(scenarios)} missions ({len(BUILTINS)} built-ins, {draws} "
+             "campaign draws)",
+             f"{'form':<14}{'completed':>10}{'collisions':>11}{'min clear':>10}{'p10 clear':>10}"
+             f"{'time to goal':>13}{'solve ms':>9}{'fallbk':>7}"]  # fmt: skip
+    for decay in decays:
+        rows = []
+        for sc in scenarios:
+            settings = sc.controller.model_copy(update={"solver": sc.controller.solver.model_copy(
+                update={"method": "ipopt"})})  # fmt: skip
+            mpc = NMPC(sc.robot_params(), settings, sc.robot.footprint_radius,
+                       backend_factory=lambda f, st, d=decay: CbfIpoptBackend(f, st, d))
+            m = sim.run(sc, controller=NMPCController("fault-aware", mpc, "estimated")).metrics
+            rows.append(m)
+        clear = np.array([m.min_clearance_m for m in rows])
+        ttg = [m.time_to_goal_s for m in rows if m.time_to_goal_s is not None]
+        key = "distance" if decay == 1.0 else f"cbf {decay:g}"
+        out[key] = {
+            "completed": sum(m.status == "completed" for m in rows),
+            "collision_runs": sum(m.collisions > 0 for m in rows),
+            "min_clearance_m": float(clear.min()),
+            "clearance_p10_m": float(np.quantile(clear, 0.1)),
+            "time_to_goal_mean_s": float(np.mean(ttg)) if ttg else None,
+            "solve_median_ms": float(np.median([m.solver.median_ms for m in rows])),
+            "fallbacks": sum(m.solver.fallbacks for m in rows),
+        }
+        r = out[key]
+        lines.append(f"{key:<14}{r['completed']:>6}/{len(rows):<3}{r['collision_runs']:>11}"
+                     f"{r['min_clearance_m']:>10.3f}{r['clearance_p10_m']:>10.3f}"
+                     f"{r['time_to_goal_mean_s'] or math.nan:>13.2f}{r['solve_median_ms']:>9.2f}"
+                     f"{r['fallbacks']:>7}")
+    log("\n".join(lines))
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=None, help="campaign runs (default: the file's)")
@@ -374,6 +495,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help="keep the two campaign directories here (default: a temporary one)")
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--skip-solve-time", action="store_true")
+    ap.add_argument("--cbf", action="store_true", help="also part 5: the CBF form (Ipopt)")
+    ap.add_argument("--cbf-draws", type=int, default=40, help="campaign draws of part 5")
+    ap.add_argument("--figures", default=None,
+                    help="write the crossing with both predictions and its figures here")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" /
                                          "moving_obstacles.json"))  # fmt: skip
     args = ap.parse_args(argv)
@@ -392,6 +517,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         report["solve_time"] = run_solve_time(args.repeats)
     report["unavoidable"] = run_unavoidable()
     report["builtins"] = run_builtins()
+    if args.cbf:
+        report["cbf"] = run_cbf(args.cbf_draws)
+    if args.figures:
+        report["figures"] = [str(f) for f in write_figures(Path(args.figures))]
     report["machine"]["loadavg_end"] = os.getloadavg()
     report["wall_s"] = time.perf_counter() - t0
     print(f"load average start {report['machine']['loadavg_start'][0]:.2f}, end "
