@@ -78,6 +78,12 @@ def refused(args: list[str], *expect: str) -> str:
         ({"waypoints": [[0.0, 1.5]]}, ["waypoints[0]", "inside obstacles[0]"]),
         ({"obstacles": [{"x": 1e9, "y": 0.0, "radius": 1.0}]}, ["obstacles[0].x"]),
         ({"bogus": 1}, ["bogus", "Extra inputs"]),
+        ({"obstacles": [{"x": 0.1, "y": 0.0, "radius": 0.2, "vx": 0.5}]},
+         ["start", "inside the moving obstacles[0] at t = 0"]),
+        ({"obstacles": [{"radius": 0.2, "path": [[0.0, 1.0, 1.0]]}]}, ["obstacles[0].path"]),
+        ({"obstacles": [{"x": 1.0, "y": 1.0, "radius": 0.2, "vx": "fast"}]}, ["obstacles[0].vx"]),
+        ({"noise": {"obstacle_std": -1.0}}, ["noise.obstacle_std"]),
+        ({"controller": {"obstacle_prediction": "oracle"}}, ["controller.obstacle_prediction"]),
     ],
 )
 def test_bad_field_refused_naming_it(
