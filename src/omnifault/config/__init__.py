@@ -10,7 +10,9 @@ A scenario is a YAML mapping whose field names are the public format::
     start: [0.0, 0.0, 0.0]
     waypoints: [[2, 0], [4, 2], [2, 4], [0, 4], [0, 2]]
     waypoint_tolerance: 0.10
-    obstacles: [{x: 2.0, y: 2.0, radius: 0.4}]
+    obstacles: [{x: 2.0, y: 2.0, radius: 0.4},            # static
+                {x: 3.5, y: 0.0, radius: 0.3, vx: 0.0, vy: 0.5, at_time: 11.5},
+                {radius: 0.3, path: [[0, 6, -3], [12, 6, -1]]}]   # moving: [t, x, y]
     faults: [{wheel: 3, time: 10.0, kind: locked}]
     noise: {pose_std: [0.01, 0.01, 0.01], wheel_std: 0.05, seed: 0}
     controller: {...}   # omnifault.control.NMPCSettings

@@ -1,4 +1,5 @@
-"""Closed-loop simulation: mission, controllers, plants, sensor, the loop, results and metrics."""
+"""Closed-loop simulation: mission, controllers, plants, pose and obstacle sensors, the loop,
+contacts with obstacles, results and metrics."""
 
 from omnifault.sim.controllers import (
     CONTROLLERS,
@@ -7,20 +8,25 @@ from omnifault.sim.controllers import (
     Controller,
     ControlStep,
     NMPCController,
+    ObstacleObserver,
     Planner,
     StepObserver,
     make_detector,
+    make_obstacle_tracker,
 )
+from omnifault.sim.encounters import Contact, EncounterMonitor, escape_speed
 from omnifault.sim.loop import Simulator, as_scenario, make_plant, run_scenario
 from omnifault.sim.metrics import (
     DetectionMetrics,
+    EncounterMetrics,
     FaultRecord,
     MissionMetrics,
     SolverMetrics,
     distance_to_polyline,
 )
 from omnifault.sim.mission import Mission
-from omnifault.sim.plant import KinematicPlant, Plant, PoseSensor
+from omnifault.sim.obstacle_sensor import ObstacleSensor
+from omnifault.sim.plant import KinematicPlant, PathSampling, Plant, PoseSensor
 from omnifault.sim.result import SimResult
 from omnifault.sim.trace import Trace
 
@@ -28,14 +34,20 @@ __all__ = [
     "CONTROLLERS",
     "DONE",
     "UNCONTROLLABLE",
+    "Contact",
     "ControlStep",
     "Controller",
     "DetectionMetrics",
+    "EncounterMetrics",
+    "EncounterMonitor",
     "FaultRecord",
     "KinematicPlant",
     "Mission",
     "MissionMetrics",
     "NMPCController",
+    "ObstacleObserver",
+    "ObstacleSensor",
+    "PathSampling",
     "Plant",
     "Planner",
     "PoseSensor",
@@ -46,7 +58,9 @@ __all__ = [
     "Trace",
     "as_scenario",
     "distance_to_polyline",
+    "escape_speed",
     "make_detector",
+    "make_obstacle_tracker",
     "make_plant",
     "run_scenario",
 ]

@@ -176,7 +176,8 @@ class StepObserver(Protocol):
 
 class Planner(Protocol):
     """Computes a wheel command from a pose estimate: :class:`omnifault.control.NMPC`, or
-    another solver of the same problem (benchmarks)."""
+    another solver of the same problem (benchmarks). For missions with moving obstacles it
+    also needs ``set_obstacle_forecast(forecast)`` (called before each ``make_step``)."""
 
     settings: NMPCSettings
 
