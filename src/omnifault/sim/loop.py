@@ -225,8 +225,9 @@ class Simulator:
         z = sensor.measure(mission.start)
         ctrl.reset(mission, z)
         trace = Trace.allocate(
-            mission.steps, mission.n_wheels, len(ctrl.hypotheses), mission.nmpc.horizon + 1
-        )  # the plan's room is counted against the memory limit before the run starts
+            mission.steps, mission.n_wheels, len(ctrl.hypotheses), mission.nmpc.horizon + 1,
+            movers=len(mission.moving_obstacles),
+        )  # the room of the plans and forecasts is counted against the limit before the run
         for obs in observers:
             obs.on_start(mission, tuple(ctrl.hypotheses))
         status, k_end, time_to_goal, q_end = self._loop(

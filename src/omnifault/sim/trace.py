@@ -61,10 +61,13 @@ class Trace:
     obstacle_forecast: FloatArray
 
     @classmethod
-    def allocate(cls, steps: int, n_wheels: int, n_hypotheses: int, horizon: int = 0) -> Trace:
-        """Room for ``steps`` rows. The predicted plans get their room (``horizon`` poses per
-        step) when the first one is recorded."""
-        per_step = 12 + 3 * n_wheels + n_hypotheses + 3 * horizon
+    def allocate(
+        cls, steps: int, n_wheels: int, n_hypotheses: int, horizon: int = 0, movers: int = 0
+    ) -> Trace:
+        """Room for ``steps`` rows. The predicted plans (``horizon`` poses per step) and the
+        forecasts of ``movers`` moving obstacles get their room when the first one is recorded
+        (counted against the limit here)."""
+        per_step = 12 + 3 * n_wheels + n_hypotheses + 3 * horizon + 2 * movers * horizon
         if steps * per_step > MAX_LOG_VALUES:
             raise MemoryError(
                 f"a run of {steps} steps would log {steps * per_step * 8 / 2**30:.1f} GiB; "
