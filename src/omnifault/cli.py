@@ -163,6 +163,10 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "mujoco_rollers.py", "Roller wheel model against the capsule one: tables, missions, cost."
     ),
     "mcap": ("mcap_overhead.py", "What writing run.mcap adds to a 60 s mission's wall time."),
+    "moving-obstacles": (
+        "moving_obstacles.py",
+        "Moving obstacles: the campaign with and without prediction, solve time, unavoidable.",
+    ),
 }
 
 

@@ -4,7 +4,9 @@ Modules: :mod:`.ekf` (one filter), :mod:`.detector` (:class:`FaultDetector`, whi
 :mod:`.bank`, :mod:`.robust`, :mod:`.calibration`, :mod:`.probabilities`, :mod:`.decision`,
 :mod:`.recovery`, :mod:`.kind` and :mod:`.free_wheel`), :mod:`.output` (what it reports),
 :mod:`.bound` and :mod:`.history` (the information bound on the delay), :mod:`.scoring`
-(decisions against true faults), :mod:`.settings`.
+(decisions against true faults), :mod:`.settings`; :mod:`.obstacle_tracker`
+(:class:`ObstacleTracker`: constant-velocity Kalman filters of moving obstacles and their
+forecasts over a horizon).
 
 >>> from omnifault.estimation import FaultDetector, DetectorSettings
 >>> from omnifault.model import RobotParams
@@ -17,6 +19,7 @@ from omnifault.estimation.bound import divergence_curves, information_bound
 from omnifault.estimation.decision import FaultDecision
 from omnifault.estimation.detector import FaultDetector, Phase
 from omnifault.estimation.ekf import EKF
+from omnifault.estimation.obstacle_tracker import PREDICTION_MODES, ObstacleTracker
 from omnifault.estimation.output import STATUSES, DetectorOutput, DetectorStatus
 from omnifault.estimation.scoring import ONSET_TOLERANCE_S, DetectionScore, score_detection
 from omnifault.estimation.settings import DetectorSettings
@@ -24,6 +27,7 @@ from omnifault.estimation.settings import DetectorSettings
 __all__ = [
     "EKF",
     "ONSET_TOLERANCE_S",
+    "PREDICTION_MODES",
     "STATUSES",
     "DetectionScore",
     "DetectorOutput",
@@ -31,6 +35,7 @@ __all__ = [
     "DetectorStatus",
     "FaultDecision",
     "FaultDetector",
+    "ObstacleTracker",
     "Phase",
     "divergence_curves",
     "information_bound",

@@ -36,8 +36,21 @@ from numpy.typing import ArrayLike, NDArray
 
 from omnifault.config.runtime import NavigatorSettings
 from omnifault.control import NMPC, NMPCSettings, StepInfo, WaypointReference
-from omnifault.estimation import DetectorOutput, DetectorSettings, FaultDecision, FaultDetector
-from omnifault.model import FaultSchedule, Obstacle, RobotParams, fault_vectors, step_exact
+from omnifault.estimation import (
+    DetectorOutput,
+    DetectorSettings,
+    FaultDecision,
+    FaultDetector,
+    ObstacleTracker,
+)
+from omnifault.model import (
+    FaultSchedule,
+    Obstacle,
+    ObstacleForecast,
+    RobotParams,
+    fault_vectors,
+    step_exact,
+)
 from omnifault.model.validation import check_pose, measurement_or_none
 
 FloatArray = NDArray[np.float64]
@@ -50,7 +63,8 @@ STATUSES = ("ok", "degraded", "stopped", "uncontrollable", "done")
 
 class Planner(Protocol):
     """Computes a wheel command from a pose estimate: :class:`omnifault.control.NMPC`, or
-    another solver of the same problem (benchmarks)."""
+    another solver of the same problem (benchmarks). For moving obstacles it also needs
+    ``set_obstacle_forecast(forecast)`` (called before each ``make_step``)."""
 
     settings: NMPCSettings
 
@@ -125,6 +139,7 @@ class NavigatorState:
     planned: FloatArray | None = None
     reference: FloatArray | None = None
     info: StepInfo | None = None
+    obstacle_forecast: ObstacleForecast | None = None
     deadline_misses: int = 0
     watchdog_stops: int = 0
 
@@ -183,6 +198,9 @@ class Navigator:
         Run the detector (default). ``False`` plans from the raw measurement.
     hold_at_goal : bool
         After the last waypoint keep controlling the pose there (default: zero wheel speeds).
+    obstacle_std : float
+        Noise of the sensed centres of moving obstacles [m] (their tracker's measurement model;
+        :meth:`observe_obstacles` hands them in).
 
     Examples
     --------
@@ -213,6 +231,7 @@ class Navigator:
         true_faults: FaultSchedule | None = None,
         use_estimator: bool = True,
         hold_at_goal: bool = False,
+        obstacle_std: float = 0.05,
     ) -> None:
         if fault_model not in ("estimated", "true", "healthy"):
             raise ValueError(
@@ -239,6 +258,9 @@ class Navigator:
         self.latency_steps = latency_steps
         self.hold_at_goal = hold_at_goal
         self.tolerance = tolerance
+        self.obstacle_std = obstacle_std
+        self._obstacle_z: FloatArray | None = None
+        self._tracker: ObstacleTracker | None = None
         self._waypoints = np.asarray(waypoints, dtype=float)
         self._obstacles = list(obstacles)
         self._start = None if start is None else check_pose("start", start)
@@ -269,6 +291,7 @@ class Navigator:
             wheel_std=est.wheel_std if est.wheel_std is not None else sc.noise.wheel_std,
             footprint_radius=sc.robot.footprint_radius, tolerance=sc.waypoint_tolerance,
             latency_steps=sc.noise.latency_steps, true_faults=sc.fault_schedule(),
+            obstacle_std=sc.noise.obstacle_std,
         )  # fmt: skip
         args.update(kwargs)
         return cls(sc.robot_params(), sc.waypoints, sc.obstacle_list(), **args)  # type: ignore[arg-type]
@@ -289,13 +312,50 @@ class Navigator:
         return self._ref
 
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None:
-        """Replace the obstacles (taken by the planner at once, no rebuild)."""
+        """Replace the obstacles (taken by the planner at once, no rebuild). Moving ones are
+        tracked from the centres :meth:`observe_obstacles` hands in, in this order."""
         obs = list(obstacles)
         for i, o in enumerate(obs):
             if not isinstance(o, Obstacle):
                 raise ValueError(f"obstacles[{i}] must be an Obstacle, got {type(o).__name__}")
         self._obstacles = obs
-        self.planner.set_obstacles(obs)
+        self._use_obstacles()
+
+    def observe_obstacles(self, t: float, centres: ArrayLike) -> None:
+        """Sensed centres ``(M, 2)`` [m] of the moving obstacles at time ``t`` (in the order
+        they were given); the tracker takes them at the next :meth:`step`."""
+        self._obstacle_z = np.asarray(centres, dtype=float)
+
+    def _use_obstacles(self) -> None:
+        static = [o for o in self._obstacles if not o.moving]
+        moving = [o for o in self._obstacles if o.moving]
+        self.planner.set_obstacles(static)
+        self._obstacle_z = None
+        self._tracker = None
+        if moving:
+            if not hasattr(self.planner, "set_obstacle_forecast"):
+                raise ValueError(
+                    f"there are moving obstacles but the planner {type(self.planner).__name__} "
+                    "takes no obstacle forecast (set_obstacle_forecast)"
+                )
+            s = self.planner.settings
+            self._tracker = ObstacleTracker(
+                [o.radius for o in moving], self.dt, self.obstacle_std, s.obstacle_accel_noise
+            )
+
+    def _track_obstacles(self) -> ObstacleForecast | None:
+        """Once per solve: the tracker takes the latest sample and the planner gets the
+        forecast over its horizon."""
+        trk = self._tracker
+        if trk is None:
+            return None
+        if self._obstacle_z is not None:
+            trk.step(self._obstacle_z)
+            self._obstacle_z = None
+        s = self.planner.settings
+        forecast = trk.forecast(s.horizon, s.obstacle_prediction)
+        self.planner.set_obstacle_forecast(forecast)  # type: ignore[attr-defined]
+        return forecast
 
     def set_goal(self, waypoints: ArrayLike, tolerance: float | None = None) -> None:
         """New waypoints, followed from the current estimate."""
@@ -320,7 +380,7 @@ class Navigator:
         else:
             self._hypotheses = ()
         self.planner.reset()
-        self.planner.set_obstacles(self._obstacles)
+        self._use_obstacles()
         start = self._start if self._start is not None else self._x
         self._ref = WaypointReference(
             self._waypoints, start, self.planner.settings, tolerance=self.tolerance
@@ -331,6 +391,7 @@ class Navigator:
         self._sent: deque[FloatArray] = deque([self._zeros] * (d + 1), maxlen=d + 1)
         self._clock = _Clock(last_t=t, last_pose_t=t if self._have_pose else None)
         self._plan = _Plan()
+        self._forecast: ObstacleForecast | None = None
         self._out: DetectorOutput | None = None
         self._state: NavigatorState | None = None
 
@@ -457,6 +518,7 @@ class Navigator:
         deadline_s: float | None,
     ) -> tuple[FloatArray, str, float, bool, StepInfo]:
         deadline = deadline_s if deadline_s is not None else self.settings.deadline_s
+        self._forecast = self._track_obstacles()
         t0 = perf_counter()
         u, info = self.planner.make_step(x, r, gamma, offset)
         solve_ms = (perf_counter() - t0) * 1e3
@@ -518,6 +580,7 @@ class Navigator:
             plan=None if info is None else info.predicted,
             planned=None if info is None else info.planned,
             reference=None if info is None else info.reference, info=info,
+            obstacle_forecast=self._forecast if info is not None else None,
             deadline_misses=self._plan.counts["deadline"],
             watchdog_stops=self._plan.counts["watchdog"],
         )  # fmt: skip

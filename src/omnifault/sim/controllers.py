@@ -15,6 +15,12 @@ The paper's system is :class:`NMPCController`: fault detector (bank of EKFs) -> 
 * ``"healthy"`` (``unaware``): the healthy model whatever happens.
 
 Every variant runs the detector, so false alarms are counted for all of them.
+
+Moving obstacles: the loop hands each period's sensed obstacle positions to a controller that
+has :meth:`~NMPCController.observe_obstacles` (:class:`ObstacleObserver`) before its
+:meth:`~Controller.step`; :class:`NMPCController` filters them with its obstacle tracker
+(:class:`omnifault.estimation.ObstacleTracker`) once per step and gives the planner the
+forecast over its horizon (``set_obstacle_forecast``).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from numpy.typing import NDArray
 
 from omnifault.control import WaypointReference
 from omnifault.estimation import FaultDetector
+from omnifault.model import ObstacleForecast
 from omnifault.runtime import Navigator, Planner
 from omnifault.runtime.navigator import FaultModel
 from omnifault.sim.mission import Mission
@@ -85,6 +92,9 @@ class ControlStep:
     covariance : (3, 3) array or None
         Covariance of the detector's pose estimate (its decided filter) [m^2, m rad, rad^2];
         None without a detector. With a late sensor it is that of the late estimate.
+    obstacle_forecast : ObstacleForecast or None
+        Where the controller predicted the moving obstacles over its horizon (None without
+        moving obstacles).
     """
 
     u: FloatArray
@@ -103,6 +113,7 @@ class ControlStep:
     obstacles_considered: int = 0
     obstacles_dropped: int = 0
     covariance: FloatArray | None = None
+    obstacle_forecast: ObstacleForecast | None = None
 
 
 @runtime_checkable
@@ -139,6 +150,15 @@ class Controller(Protocol):
 
     @property
     def waypoints_reached(self) -> int: ...
+
+
+@runtime_checkable
+class ObstacleObserver(Protocol):
+    """A controller that senses moving obstacles: the loop calls :meth:`observe_obstacles`
+    in every control period before :meth:`Controller.step`, with the sensed centres of the
+    mission's moving obstacles (``Mission.moving_obstacles`` order)."""
+
+    def observe_obstacles(self, t: float, z: FloatArray) -> None: ...
 
 
 class StepObserver(Protocol):
@@ -237,9 +257,15 @@ class NMPCController:
             latency_steps=mission.latency_steps, planner=self.planner,
             fault_model=self.fault_model, true_faults=mission.faults,
             use_estimator=self.use_estimator, hold_at_goal=not mission.stop_at_goal,
+            obstacle_std=mission.obstacle_std,
         )  # fmt: skip
         self._nav.reset(z0 if z0 is not None else mission.start, t=0.0)
         self._horizon = self.planner.settings.horizon
+
+    def observe_obstacles(self, t: float, z: FloatArray) -> None:
+        """The sensed centres ``(M, 2)`` of the moving obstacles at time ``t`` (the loop's
+        obstacle sensor); handed to the navigator's tracker."""
+        self.navigator.observe_obstacles(t, z)
 
     def step(self, t: float, z: FloatArray | None, plan: bool = True) -> ControlStep:
         nav = self.navigator
@@ -266,5 +292,6 @@ class NMPCController:
             u=cmd.wheel_speeds, status=cmd.solver_status, solve_ms=cmd.solve_ms,
             predicted=info.predicted, reference=ref_next,
             obstacles_considered=info.obstacles_considered,
-            obstacles_dropped=info.obstacles_dropped, **common,
+            obstacles_dropped=info.obstacles_dropped, obstacle_forecast=st.obstacle_forecast,
+            **common,
         )

@@ -38,6 +38,9 @@ class Trace:
     decided_kind : (K,) fault model the detector holds for the decided wheel ("" while healthy;
         locked, stuck, partial or free)
     covariance : (K, 3, 3) covariance of ``q_est`` (zeros where the controller had no detector)
+    obstacle_forecast : (K, M, N+1, 2) where the controller predicted the ``M`` moving obstacles
+        over its horizon at each step (NaN where it did not; ``(K, 0, 0, 2)`` without moving
+        obstacles)
     """
 
     t: FloatArray
@@ -57,12 +60,16 @@ class Trace:
     solver_status: list[str]
     decided_kind: list[str]
     covariance: FloatArray
+    obstacle_forecast: FloatArray
 
     @classmethod
-    def allocate(cls, steps: int, n_wheels: int, n_hypotheses: int, horizon: int = 0) -> Trace:
-        """Room for ``steps`` rows. The predicted plans get their room (``horizon`` poses per
-        step) when the first one is recorded."""
-        per_step = 21 + 3 * n_wheels + n_hypotheses + 3 * horizon
+    def allocate(
+        cls, steps: int, n_wheels: int, n_hypotheses: int, horizon: int = 0, movers: int = 0
+    ) -> Trace:
+        """Room for ``steps`` rows. The predicted plans (``horizon`` poses per step) and the
+        forecasts of ``movers`` moving obstacles get their room when the first one is recorded
+        (counted against the limit here)."""
+        per_step = 21 + 3 * n_wheels + n_hypotheses + 3 * horizon + 2 * movers * horizon
         if steps * per_step > MAX_LOG_VALUES:
             raise MemoryError(
                 f"a run of {steps} steps would log {steps * per_step * 8 / 2**30:.1f} GiB; "
@@ -79,6 +86,7 @@ class Trace:
             obstacles_considered=np.zeros(K, dtype=np.int64),
             obstacles_dropped=np.zeros(K, dtype=np.int64), solver_status=[], decided_kind=[],
             covariance=np.zeros((K, 3, 3)),
+            obstacle_forecast=np.full((K, 0, 0, 2), np.nan),
         )  # fmt: skip
 
     def record(self, k: int, t: float, q: FloatArray, s: ControlStep) -> None:
@@ -104,6 +112,26 @@ class Trace:
         self.decided_kind.append(s.kind)
         if s.covariance is not None:
             self.covariance[k] = s.covariance
+        if s.obstacle_forecast is not None:
+            c = s.obstacle_forecast.centres
+            if self.obstacle_forecast.shape[1:3] != c.shape[:2]:
+                self._grow_forecast(c.shape[0], c.shape[1])
+            self.obstacle_forecast[k] = c
+
+    def _grow_forecast(self, count: int, length: int) -> None:
+        """Room for forecasts of ``count`` obstacles over ``length`` stages."""
+        K = self.obstacle_forecast.shape[0]
+        values = K * count * length * 2
+        if values > MAX_LOG_VALUES:
+            raise MemoryError(
+                f"logging {K} forecasts of {count} obstacles over {length} stages would need "
+                f"{values * 8 / 2**30:.1f} GiB; shorten the mission or the horizon"
+            )
+        old = self.obstacle_forecast
+        grown = np.full((K, count, length, 2), np.nan)
+        m, n = min(old.shape[1], count), min(old.shape[2], length)
+        grown[:, :m, :n] = old[:, :m, :n]
+        self.obstacle_forecast = grown
 
     def _grow_predicted(self, length: int) -> None:
         """Room for plans of ``length`` poses (the first plan, or a longer one)."""
@@ -136,4 +164,5 @@ class Trace:
             obstacles_considered=self.obstacles_considered[sl],
             obstacles_dropped=self.obstacles_dropped[sl], solver_status=self.solver_status[:k_end],
             decided_kind=self.decided_kind[:k_end], covariance=self.covariance[sl],
+            obstacle_forecast=self.obstacle_forecast[sl],
         )  # fmt: skip
