@@ -366,18 +366,18 @@ def test_escape_speed_cornered() -> None:
 
 
 # --------------------------------------------------------------------------- closed loop
-#: ``paper-obstacles`` (fault-aware) and ``narrow-passage`` (oracle), seed 0, before moving
-#: obstacles existed: SHA-256 of q_true, q_est, omega_cmd, predicted and clearance, and
-#: metrics.json without the timings.
+#: ``paper-obstacles`` (fault-aware) and ``narrow-passage`` (oracle), seed 0, recorded on the
+#: code just before moving obstacles existed (with the calibration-aware detector): SHA-256 of
+#: q_true, q_est, omega_cmd, predicted and clearance, and metrics.json without the timings.
 STATIC_REFERENCE = {
     ("paper-obstacles", "fault-aware"): (
-        "48cfce4ed640d7ba2ce0b56ebfcc167b2f5f974badeb994b374d6c7eb12508ab",
-        {"min_clearance_m": 0.16007452787454923, "tracking_rmse_m": 0.35968556895364745,
-         "time_to_goal_s": 38.6, "steps": 386},
+        "1e68af26e2480539fec0d082b5a1213e8122d5081f756d06e884673d151a6382",
+        {"min_clearance_m": 0.15740647439780797, "tracking_rmse_m": 0.3592817155197803,
+         "time_to_goal_s": 38.400000000000006, "steps": 384},
     ),
     ("narrow-passage", "oracle"): (
-        "c6306b14b8026954743034a2dc1119297c9794fce15d4461bc95441757b8fae2",
-        {"min_clearance_m": 0.11609520207212753, "tracking_rmse_m": 0.008806406673614745,
+        "3eb150b0a2d60e0e316a6984a2c7624c3ba1b27f00066957a2c81bd802533333",
+        {"min_clearance_m": 0.11647509841907089, "tracking_rmse_m": 0.00867807839329144,
          "time_to_goal_s": 21.1, "steps": 211},
     ),
 }  # fmt: skip
