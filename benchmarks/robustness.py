@@ -18,6 +18,11 @@ Grid. Each run draws one *error profile* (the cell) and, within it, random error
   10 cm in 0 or 1 % of the samples;
 * ``all``          -- everything above at once.
 
+Besides single faults and fault-free driving, each cell runs transient jams (the wheel blocks
+for about 1 s, then turns again: the decision must be withdrawn within 1 s of the wheel turning
+again) and 30 s fault-free runs whose final calibration estimate is compared with the sampled
+errors.
+
 Plants: ``kinematic``, ``mujoco`` (capsule wheels) and ``rollers`` (MuJoCo with passive roller
 bodies, when the installed package has that wheel model). Missions: fault-free driving (the
 paper's waypoints looped, 400 s) for the false-alarm rate, and single faults (locked, stuck,
@@ -57,6 +62,9 @@ from omnifault.campaign import campaign_from_dict, run_campaign, wilson_interval
 from omnifault.config import load_scenario
 
 PROFILES = ("nominal", "calibration", "actuators", "sensing", "all")
+#: a jam blocks the wheel at U(10, 10.2) s and releases it at 11.1 s (about 1 s)
+JAM_START_S = [10.0, 10.2]
+JAM_END_S = 11.1
 PLANTS = ("kinematic", "mujoco", "rollers")
 KINDS = ("locked", "stuck", "partial", "free")
 
@@ -116,7 +124,8 @@ def write_scenarios(out: Path) -> dict[str, Path]:
 
 
 def campaigns(quick: bool, plants: list[str], hours: float, fault_runs: int,
-              scenarios: dict[str, Path]) -> list[dict[str, Any]]:  # fmt: skip
+              scenarios: dict[str, Path], jam_runs: int = 100,
+              calibration_runs: int = 100) -> list[dict[str, Any]]:  # fmt: skip
     """Every campaign of the grid (one per plant, profile and mission)."""
     out = []
     per_free = max(1, math.ceil(hours * 3600.0 / 400.0 / len(PROFILES)))
@@ -151,6 +160,24 @@ def campaigns(quick: bool, plants: list[str], hours: float, fault_runs: int,
                     "controllers": ["fault-aware"], "set": fset, "vary": fvary,
                     "store_paths": False,
                 })
+            # a transient jam: the wheel blocks for about a second, then turns again
+            jam = {"wheel": 1, "time": 10.0, "kind": "locked", "until": JAM_END_S}
+            out.append({
+                "name": f"{plant}-{name}-jam", "scenario": str(scenarios["fault"]),
+                "runs": 2 if quick else max(1, round(jam_runs / len(PROFILES) * scale)),
+                "seed": 3000 + 100 * p_i + c_i, "controllers": ["fault-aware"],
+                "set": base_set | {"faults": [jam]}, "store_paths": False,
+                "vary": dict(vary) | {"faults[0].wheel": {"choice": [1, 2, 3]},
+                                      "faults[0].time": {"uniform": JAM_START_S}},
+            })
+            # the calibration estimate after 30 s of fault-free driving
+            if name != "nominal":
+                out.append({
+                    "name": f"{plant}-{name}-calibration30", "scenario": str(scenarios["free"]),
+                    "runs": 1 if quick else max(1, round(calibration_runs / 4 * scale)),
+                    "seed": 4000 + 100 * p_i + c_i, "controllers": ["fault-aware"],
+                    "set": base_set | {"duration": 30.0}, "vary": vary, "store_paths": False,
+                })
     return out
 
 
@@ -179,11 +206,66 @@ def _rate(k: int, n: int) -> dict[str, Any]:
     return {"k": k, "n": n, "rate": k / n if n else None, "ci95": list(ci) if ci else None}
 
 
+def _events(cell: Any) -> list[dict[str, Any]]:
+    if isinstance(cell, str) and cell:
+        return list(json.loads(cell))
+    return list(cell) if isinstance(cell, list) else []
+
+
+def jam_recovery(jams: pd.DataFrame) -> dict[str, Any]:
+    """Decided jams withdrawn ("recovered") within 1 s of the wheel turning again."""
+    lat = []
+    decided = 0
+    for _, row in jams.iterrows():
+        events = _events(row.get("detection_decisions"))
+        if not any(e.get("event") == "decided" for e in events):
+            continue
+        decided += 1
+        faults = json.loads(row["faults_json"]) if isinstance(row.get("faults_json"), str) else []
+        until = faults[0].get("until_s") if faults else None
+        rec = [e["time_s"] for e in events if e.get("event") == "recovered"]
+        lat.append(rec[0] - until if rec and until is not None else math.inf)
+    a = np.asarray(lat, dtype=float)
+    within = int(np.sum(a <= 1.0 + 1e-9))
+    finite = a[np.isfinite(a)]
+    return {
+        "runs": len(jams), "decided": decided, "recovered_within_1s": _rate(within, decided),
+        "never_recovered": int(np.sum(~np.isfinite(a))),
+        "latency_median_s": float(np.median(finite)) if finite.size else None,
+        "latency_p95_s": float(np.percentile(finite, 95)) if finite.size else None,
+        "completed": _rate(int((jams["status"].astype(str) == "completed").sum()), len(jams)),
+    }
+
+
+def calibration_error(rows: pd.DataFrame) -> dict[str, Any]:
+    """|estimated - true| of the wheel radius scales and the body scale at the end of the
+    30 s runs (true: 1 + the sampled percent / 100)."""
+    wheel, body = [], []
+    for _, row in rows.iterrows():
+        cal = row.get("detection_calibration")
+        cal = json.loads(cal) if isinstance(cal, str) and cal else cal
+        if not isinstance(cal, dict):
+            continue
+        true_w = [1.0 + float(row.get(f"param.plant.mismatch.wheel_radius_pct[{i}]", 0.0)) / 100
+                  for i in range(len(cal["wheel_scale"]))]  # fmt: skip
+        true_b = 1.0 + float(row.get("param.plant.mismatch.body_radius_pct", 0.0)) / 100
+        wheel += [abs(a - b) for a, b in zip(cal["wheel_scale"], true_w, strict=True)]
+        body.append(abs(cal["body_scale"] - true_b))
+    w, b = np.asarray(wheel), np.asarray(body)
+    return {
+        "runs": len(body),
+        "wheel_error_median_pct": float(100 * np.median(w)) if w.size else None,
+        "wheel_error_p95_pct": float(100 * np.percentile(w, 95)) if w.size else None,
+        "body_error_median_pct": float(100 * np.median(b)) if b.size else None,
+        "body_error_p95_pct": float(100 * np.percentile(b, 95)) if b.size else None,
+    }
+
+
 def summarize(df: pd.DataFrame) -> dict[str, Any]:
     """The figures of one group of rows (a cell, a plant, or everything)."""
     ok = df[df["status"].astype(str) != "error"]
     free = ok[ok["mission"] == "fault-free"]
-    faulty = ok[ok["mission"] != "fault-free"]
+    faulty = ok[~ok["mission"].isin(["fault-free", "jam", "calibration30"])]
     hours = float((_num(free, "time_to_goal_s").fillna(_num(free, "solver_steps") * 0.1)).sum()
                   / 3600.0)  # fmt: skip
     fa = int(_num(free, "detection_false_alarms").fillna(0).sum())
@@ -212,12 +294,18 @@ def summarize(df: pd.DataFrame) -> dict[str, Any]:
 
 def report(df: pd.DataFrame) -> dict[str, Any]:
     rep: dict[str, Any] = {"pooled": summarize(df), "per_plant": {}, "per_cell": {},
-                           "per_kind": {}}  # fmt: skip
+                           "per_kind": {}, "jams": {}, "calibration_30s": {}}  # fmt: skip
+    ok = df[df["status"].astype(str) != "error"]
+    rep["jams"]["pooled"] = jam_recovery(ok[ok["mission"] == "jam"])
+    rep["calibration_30s"]["pooled"] = calibration_error(ok[ok["mission"] == "calibration30"])
+    for plant, g in ok.groupby("plant"):
+        rep["jams"][str(plant)] = jam_recovery(g[g["mission"] == "jam"])
+        rep["calibration_30s"][str(plant)] = calibration_error(g[g["mission"] == "calibration30"])
     for plant, g in df.groupby("plant"):
         rep["per_plant"][str(plant)] = summarize(g)
     for (plant, prof), g in df.groupby(["plant", "profile"]):
         rep["per_cell"][f"{plant}/{prof}"] = summarize(g)
-    for kind, g in df[df["mission"] != "fault-free"].groupby("mission"):
+    for kind, g in df[df["mission"].isin(KINDS)].groupby("mission"):
         rep["per_kind"][str(kind)] = summarize(g)
     return rep
 
@@ -256,6 +344,23 @@ def format_report(rep: dict[str, Any]) -> str:
     for name, s in rep["per_plant"].items():
         row(f"plant {name}", s)
     row("pooled", rep["pooled"])
+    lines.append("")
+    lines.append("transient jams (about 1 s): decided, withdrawn within 1 s of the wheel turning "
+                 "again, latency median / p95, missions completed")
+    for name, j in rep["jams"].items():
+        lines.append(
+            f"  {name:<10} {j['decided']}/{j['runs']} decided, {_pct(j['recovered_within_1s'])}"
+            f", {_fmt(j['latency_median_s'])} / {_fmt(j['latency_p95_s'])} s, "
+            f"{_pct(j['completed'])}"
+        )
+    lines.append("calibration after 30 s fault-free: |error| of wheel radius scales and body "
+                 "scale, median / p95 [%]")
+    for name, c in rep["calibration_30s"].items():
+        lines.append(
+            f"  {name:<10} {c['runs']} runs: wheels {_fmt(c['wheel_error_median_pct'])} / "
+            f"{_fmt(c['wheel_error_p95_pct'])}, body {_fmt(c['body_error_median_pct'])} / "
+            f"{_fmt(c['body_error_p95_pct'])}"
+        )
     p = rep["pooled"]
     lines.append("")
     lines.append(
@@ -278,6 +383,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="fault-free hours on the kinematic plant (a third on each MuJoCo one)")
     ap.add_argument("--fault-runs", type=int, default=300,
                     help="single-fault runs per kind on the kinematic plant")
+    ap.add_argument("--jam-runs", type=int, default=100,
+                    help="transient-jam runs on the kinematic plant (a third on each MuJoCo one)")
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--out", default="benchmarks/results/robustness",
                     help="directory of the campaigns (resumed if present) and robustness.json")
@@ -294,7 +401,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     specs = campaigns(args.quick, plants, args.hours, args.fault_runs,
-                      write_scenarios(out / "scenarios"))  # fmt: skip
+                      write_scenarios(out / "scenarios"), jam_runs=args.jam_runs)  # fmt: skip
     df = run_all(specs, out, args.workers)
     rep = report(df)
     rep["wall_time_s"] = time.perf_counter() - t0

@@ -312,7 +312,8 @@ class Simulator:
             waypoints_total=len(mission.waypoints), time_to_goal_s=time_to_goal,
             tracking_rmse_m=rms(track), min_clearance_m=min_clear, collisions=collisions,
             collisions_unavoidable=unavoidable,
-            faults=[FaultRecord(f.wheel, f.time, f.kind.value) for f in mission.faults.faults],
+            faults=[FaultRecord(f.wheel, f.time, f.kind.value, f.until)
+                    for f in mission.faults.faults],
             detection=_detection(mission, ctrl, bound),
             solver=solver_metrics(tr.solve_ms, tr.solver_status, tr.obstacles_considered,
                                   tr.obstacles_dropped),

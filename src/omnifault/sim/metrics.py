@@ -28,11 +28,12 @@ STATUSES: tuple[str, ...] = ("completed", "timeout", "uncontrollable", "collisio
 
 @dataclass(frozen=True)
 class FaultRecord:
-    """A true fault: wheel (1-based), onset [s], kind."""
+    """A true fault: wheel (1-based), onset [s], kind, and its end [s] (None: permanent)."""
 
     wheel: int
     time_s: float
     kind: str
+    until_s: float | None = None
 
 
 @dataclass(frozen=True)
