@@ -14,7 +14,6 @@ processes sharing the cores change them.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -22,6 +21,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+from output import write_report
 
 
 def paper_campaign(runs: int, controllers: list[str]) -> dict:
@@ -132,10 +133,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{big['loadavg_after'][0]:.2f}")
             if big["errors"]:
                 print(f"  INVALID: {big['errors']} rows ended with status error")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2, default=str) + "\n")
-    print(f"wrote {out}")
+    write_report(report, args.out)
     return 0
 
 

@@ -28,7 +28,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys
@@ -38,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from missions import sixty_second_mission
+from output import write_report
 
 from omnifault.sim import RunRecorder, SimResult, Simulator, write_result
 
@@ -211,10 +211,7 @@ def main(argv: list[str] | None = None) -> int:
         print("per control period (8 messages):")
         for k, v in r["libraries_ms_per_period"].items():
             print(f"  {k:<42} {v * 1e3:7.0f} us")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(r, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_report(r, args.out)
     return 0
 
 

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 from missions import sixty_second_mission
+from output import write_report
 
 from omnifault.sim import Simulator
 
@@ -191,10 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         r["ratios"] = compare(r, base)
         for k, v in r["ratios"].items():
             print(f"ratio {k}: {v:.3f}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(r, indent=2) + "\n")
-    print(f"wrote {out}")
+    write_report(r, args.out)
     return 0
 
 

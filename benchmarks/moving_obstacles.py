@@ -41,7 +41,6 @@ Prints the tables and writes every figure to ``benchmarks/results/moving_obstacl
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -57,6 +56,7 @@ import numpy as np
 import pandas as pd
 from drivers import RecordingPlanner
 from nmpc import standard_scenario
+from output import write_report
 
 from omnifault.config import Scenario, load_scenario, scenario_from_dict
 from omnifault.control import NMPC, NMPCSettings
@@ -526,10 +526,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"load average start {report['machine']['loadavg_start'][0]:.2f}, end "
           f"{report['machine']['loadavg_end'][0]:.2f} on {os.cpu_count()} cores; "
           f"{report['wall_s']:.0f} s")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(report, indent=2, default=str) + "\n")
-    print(f"wrote {out}")
+    write_report(report, args.out)
     return report
 
 

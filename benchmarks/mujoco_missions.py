@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from missions import sixty_second_mission
+from output import load_average, write_report
 
 from omnifault.config import Scenario, list_scenarios, load_scenario, scenario_from_dict
 from omnifault.sim import SimResult, Simulator
@@ -161,10 +162,6 @@ def print_rows(rows: list[dict[str, Any]], first: str = "plant") -> None:
               f"{fmt(r['ok']):>4}{r['waypoints']:>5}{fmt(r['tracking_rmse_m'], 3):>8}"
               f"{det:>7}{fmt(r['delay_s']):>8}{r['false_alarms']:>4}{fmt(r['fault_kind']):>6}"
               f"{fmt(r['min_clearance_m'], 3):>8}{r['collisions']:>5}{r['wall_time_s']:>8.2f}")
-
-
-def load() -> list[float]:
-    return [round(x, 2) for x in os.getloadavg()]
 
 
 # --------------------------------------------------------------------------- 1. missions
@@ -395,7 +392,7 @@ def section_wall(repeats: int) -> dict[str, Any]:
         _SIM.run(sc, controller=CONTROLLER)
     walls: dict[str, list[float]] = {k: [] for k in plants}
     steps: dict[str, int] = {}
-    load0 = load()
+    load0 = load_average()
     for _ in range(repeats):
         for name, sc in plants.items():
             t0 = time.perf_counter()
@@ -413,7 +410,7 @@ def section_wall(repeats: int) -> dict[str, Any]:
         "ratio_2ms_median": med["mujoco 2 ms"] / med["kinematic"],
         "target_ratio": 2.0,
         "load_before": load0,
-        "load_after": load(),
+        "load_after": load_average(),
     }
     print(f"\n== 4. wall time of a 60 s mission ({repeats} repeats, interleaved; load average "
           f"{load0} -> {out['load_after']})")
@@ -439,20 +436,17 @@ def main() -> None:
     if args.runs < 1 or args.free_runs < 1 or args.repeats < 1:
         ap.error("--runs, --free-runs and --repeats must be >= 1")
     t0 = time.perf_counter()
-    load0 = load()
+    load0 = load_average()
     print(f"load average at start: {load0} ({os.cpu_count()} CPUs)")
     result: dict[str, Any] = {"controller": CONTROLLER, "load_start": load0}
     result["missions"] = section_missions()
     result["free_spinning"] = section_free(args.free_runs, args.seed + 1)
     result["campaign"] = section_campaign(args.runs, args.seed, args.workers)
     result["wall_time"] = section_wall(args.repeats)
-    result["load_end"] = load()
+    result["load_end"] = load_average()
     result["total_wall_s"] = time.perf_counter() - t0
     print(f"\ntotal {result['total_wall_s']:.0f} s; load average at end {result['load_end']}")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2, default=str) + "\n")
-    print(f"wrote {out}")
+    write_report(result, args.out)
 
 
 if __name__ == "__main__":

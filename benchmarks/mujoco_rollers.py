@@ -28,15 +28,14 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from mujoco_validation import time_plants, twist_command, validate_mujoco
+from output import load_average, write_report
 
 from omnifault.config import Scenario, list_scenarios, load_scenario, scenario_from_dict
 from omnifault.model import FaultSchedule, RobotParams
@@ -68,10 +67,6 @@ RIDE_TWISTS: tuple[tuple[str, tuple[float, float, float]], ...] = (
 
 def fmt(v: Any, d: int = 2) -> str:
     return format_value(v, d, missing="-")
-
-
-def load() -> list[float]:
-    return [round(x, 2) for x in os.getloadavg()]
 
 
 # --------------------------------------------------------------------------- 1. validation
@@ -238,19 +233,19 @@ def section_missions(settings: dict[str, dict[str, Any]]) -> dict[str, Any]:
 def section_cost(settings: dict[str, MujocoSettings], repeats: int) -> dict[str, Any]:
     p = RobotParams()
     ms: dict[str, list[float]] = {k: [] for k in settings}
-    load0 = load()
+    load0 = load_average()
     for _ in range(repeats):
         for k, s in settings.items():
             ms[k].append(time_plants(p, s, steps=300)["mujoco_step_ms"])
     med = {k: statistics.median(v) for k, v in ms.items()}
     print(f"\n== 4. cost of one 0.1 s control period (300 steps, {repeats} repeats, "
-          f"interleaved; load average {load0} -> {load()})")
+          f"interleaved; load average {load0} -> {load_average()})")
     for k in settings:
         print(f"{k:<8} median {med[k]:.3f} ms (min {min(ms[k]):.3f}, max {max(ms[k]):.3f})")
     names = list(settings)
     if len(names) == 2:
         print(f"ratio {names[1]} / {names[0]}: {med[names[1]] / med[names[0]]:.2f}")
-    return {"step_ms": ms, "median_ms": med, "load_before": load0, "load_after": load()}
+    return {"step_ms": ms, "median_ms": med, "load_before": load0, "load_after": load_average()}
 
 
 # --------------------------------------------------------------------------- variants
@@ -294,7 +289,7 @@ def main() -> None:
         ap.error("--repeats must be >= 1")
     t0 = time.perf_counter()
     settings = {k: MujocoSettings(**kw) for k, kw in MODELS.items()}
-    result: dict[str, Any] = {"load_start": load(), "cpus": os.cpu_count(),
+    result: dict[str, Any] = {"load_start": load_average(), "cpus": os.cpu_count(),
                               "settings": {k: s.model_dump(mode="json")
                                            for k, s in settings.items()}}
     result["validation"] = section_validation(settings)
@@ -309,10 +304,7 @@ def main() -> None:
         result["variants"] = section_compare(settings["rollers"])
     result["total_wall_s"] = time.perf_counter() - t0
     print(f"\ntotal {result['total_wall_s']:.0f} s")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2, default=str) + "\n")
-    print(f"wrote {out}")
+    write_report(result, args.out)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from _drive import figure_eight, simulate
 from numpy.typing import ArrayLike, NDArray
 
 from omnifault.estimation import DetectorSettings, FaultDetector, divergence_curves
+from omnifault.estimation.bound import first_crossing
 from omnifault.estimation.history import BoundHistory, HistoryView
 from omnifault.model import (
     Fault,
@@ -140,9 +141,7 @@ def reference_information_bound(
         params, dt, R, history, true_mode, onset_time_s, gamma=gamma, offset=offset,
         wheel_std=wheel_std, process_noise_floor=process_noise_floor,
     )
-    need = np.array([h if m == 0 else h_isolation for m in alts])
-    ok = np.flatnonzero(np.all(cum >= need, axis=1))
-    return float(t_rel[ok[0]]) if ok.size else None
+    return first_crossing(t_rel, cum, alts, h, h_isolation)
 
 
 def _record(

@@ -260,6 +260,14 @@ def information_bound(
         params, dt, R, history, true_mode, onset_time_s, gamma=gamma, offset=offset,
         wheel_std=wheel_std, process_noise_floor=process_noise_floor,
     )
+    return first_crossing(t_rel, cum, alts, h, h_isolation)
+
+
+def first_crossing(
+    t_rel: FloatArray, cum: FloatArray, alts: list[int], h: float, h_isolation: float
+) -> float | None:
+    """First time at which every divergence has reached its level: ``h`` from healthy (mode 0),
+    ``h_isolation`` from every other wheel; None when that does not happen."""
     need = np.array([h if m == 0 else h_isolation for m in alts])
     ok = np.flatnonzero(np.all(cum >= need, axis=1))
     return float(t_rel[ok[0]]) if ok.size else None
