@@ -11,7 +11,10 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src" / "omnifault"
 
 #: modules whose functions must read as one thing each (the loop, the NMPC step, the detector)
-HOT_PATH = ("sim/loop.py", "sim/controllers.py", "control/nmpc.py", "estimation/detector.py")
+HOT_PATH = (
+    "sim/loop.py", "sim/controllers.py", "runtime/navigator.py", "control/nmpc.py",
+    "estimation/detector.py",
+)
 MAX_FUNCTION_LINES = 80
 
 
@@ -42,8 +45,7 @@ def test_no_studies_inside_the_package() -> None:
 @pytest.mark.parametrize("module", HOT_PATH)
 def test_hot_path_functions_are_short(module: str) -> None:
     path = SRC / module
-    if not path.exists():
-        pytest.skip(f"{module} was split into other modules")
+    assert path.exists(), f"{module} was moved: point HOT_PATH at its new place"
     tree = ast.parse(path.read_text())
     long = []
     for node in ast.walk(tree):
