@@ -39,7 +39,7 @@ def test_run_fault_override(tmp_path: Path) -> None:
                               "--fault", "2@3:locked"])
     assert res.exit_code == 0, res.output
     m = json.loads((tmp_path / "metrics.json").read_text())
-    assert m["faults"] == [{"wheel": 2, "time_s": 3.0, "kind": "locked"}]
+    assert m["faults"] == [{"wheel": 2, "time_s": 3.0, "kind": "locked", "until_s": None}]
     assert m["detection"]["wheel"] == 2
 
 
