@@ -154,9 +154,10 @@ def test_cli_live_serves_the_topics_on_loopback(tmp_path: Path) -> None:
     port = _free_port()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
     exe = str(Path(sys.executable).parent / "omnifault")
+    # real time (8 s of run): on a loaded machine the client keeps up and sees the whole run
     proc = subprocess.Popen(
         [exe, "run", str(_scenario_file(tmp_path, 8.0)), "--live", "--port", str(port),
-         "--speed", "4", "--no-plots"],
+         "--speed", "1", "--no-plots"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )  # fmt: skip
     try:
