@@ -1,0 +1,91 @@
+"""Fingerprints of closed-loop runs: every built-in scenario with each controller, and a few
+variants (free and stuck wheels, a plant with slip, lag and calibration errors, four wheels).
+
+``python benchmarks/fingerprint.py --out FILE`` records them; ``--check FILE`` runs them again
+and lists every run whose metrics (minus the timing fields) or trajectory (minus the timing
+columns) differ, bit for bit. Exit code 1 when one differs.
+
+``benchmarks/fingerprints.json`` was recorded on commit ec0af32, before the general wheel
+model: every run of it is reproduced bit for bit except ``paper/four-wheels`` (three runs),
+whose plant now treats the locked wheel as a rolling constraint instead of a wheel held at
+zero speed in the least-squares ``S^+``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import hashlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from omnifault.config import list_scenarios, load_scenario
+from omnifault.sim import Simulator
+from omnifault.sim.result import TIMING_COLUMNS, without_timings
+
+CONTROLLERS = ("fault-aware", "oracle", "unaware")
+
+
+def _variants() -> dict[str, dict[str, Any]]:
+    base = load_scenario("paper").model_dump(mode="json")
+    out: dict[str, dict[str, Any]] = {}
+    free = copy.deepcopy(base)
+    free["faults"] = [{"wheel": 2, "time": 8.0, "kind": "free"}]
+    out["paper/free"] = free
+    off = copy.deepcopy(base)
+    off["plant"] = {"type": "kinematic", "motor_tau": 0.08, "max_wheel_accel": 40.0,
+                    "mismatch": {"wheel_radius_pct": [4, -3, 1], "body_radius_pct": -3},
+                    "slip": {"random_pct": 1.0, "directional_pct": 1.0}}
+    out["paper/off-model"] = off
+    four = copy.deepcopy(base)
+    four["robot"] = {"wheel_angles_deg": [0, 90, 180, 270]}
+    four["faults"] = [{"wheel": 3, "time": 10.0}]
+    out["paper/four-wheels"] = four
+    return out
+
+
+def _digest(res: Any) -> dict[str, str]:
+    df = res.to_pandas()
+    df = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
+    table = df.to_csv(float_format="%.17g")  # 17 digits: every double exactly
+    metrics = json.dumps(without_timings(res.metrics), sort_keys=True)
+    return {
+        "metrics": hashlib.sha256(metrics.encode()).hexdigest(),
+        "trajectory": hashlib.sha256(table.encode()).hexdigest(),
+    }
+
+
+def fingerprints() -> dict[str, dict[str, str]]:
+    sim = Simulator()
+    runs: dict[str, Any] = {name: load_scenario(name) for name in list_scenarios()}
+    runs.update(_variants())
+    out = {}
+    for name, sc in runs.items():
+        for ctrl in CONTROLLERS:
+            out[f"{name}:{ctrl}"] = _digest(sim.run(sc, controller=ctrl, seed=0, bound=True))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    group = ap.add_mutually_exclusive_group(required=True)
+    group.add_argument("--out", type=Path, help="write the fingerprints to this JSON file")
+    group.add_argument("--check", type=Path, help="compare with the fingerprints of this file")
+    args = ap.parse_args(argv)
+    now = fingerprints()
+    if args.out is not None:
+        args.out.write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
+        print(f"{len(now)} runs recorded in {args.out}")
+        return 0
+    ref = json.loads(args.check.read_text())
+    bad = sorted(k for k in ref.keys() | now.keys() if ref.get(k) != now.get(k))
+    for k in bad:
+        print(f"differs: {k}")
+    print(f"{len(ref.keys() & now.keys()) - len(bad)} of {len(ref)} runs identical")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
