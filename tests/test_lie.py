@@ -216,7 +216,10 @@ def test_numeric_cross_check_four_wheels(p: RobotParams) -> None:
         chk = numeric_check(p, m.failed_wheels, phis=np.linspace(-3, 3, 25))
         assert chk.agrees, (m.mode, chk)
         if len(m.failed_wheels) == 3:
-            assert m.rank == 1 and not m.controllable
+            # three locked rolling constraints leave 3 - rank(J_L) twists: none, or one when two
+            # of the locked wheels share a mounting angle
+            rank_locked = np.linalg.matrix_rank(p.J[[w - 1 for w in m.failed_wheels]], tol=1e-9)
+            assert m.rank == 3 - rank_locked and not m.controllable
 
 
 def test_four_wheels_with_coincident_pair() -> None:
@@ -228,7 +231,10 @@ def test_four_wheels_with_coincident_pair() -> None:
     assert res.rank == 1 and not res.controllable and res.basis == ("X1",)
     chk = numeric_check(p, [3, 4])
     assert chk.agrees and np.all(chk.ranks == 1)
-    assert controllability(p, [2, 4]).rank == 3  # X1, X3 and their bracket
+    # two independent locked constraints leave one twist; locking the coincident pair only one
+    # constraint (the same row twice): a plane of twists, and a bracket completes it
+    assert controllability(p, [2, 4]).rank == 1
+    assert controllability(p, [1, 2]).rank == 3 and controllability(p, [1, 2]).brackets_needed == 1
 
 
 def test_numeric_check_can_disagree() -> None:
@@ -239,17 +245,24 @@ def test_numeric_check_can_disagree() -> None:
 
 
 def test_regular_four_wheels() -> None:
-    modes = {m.mode: m for m in analyse_modes(RobotParams.regular(4), max_failed=3)}
-    for j in (1, 2, 3, 4):  # three wheels left: they span on their own
-        assert modes[j].rank == 3 and modes[j].brackets_needed == 0 and modes[j].controllable
-        assert _same(modes[j].symbolic.det, r**3 / (8 * L))
-    # opposite wheels failed: det r^4/(16 L^2); adjacent wheels: r^4/(32 L^2)
-    assert _same(modes["1+3"].symbolic.det, r**4 / (16 * L**2))
-    assert _same(modes["1+2"].symbolic.det, r**4 / (32 * L**2))
+    """Locked wheels are rolling constraints ``J_j xi = 0``. One locked wheel of four leaves a
+    plane of twists (rotations about points of its axle line and the translation along it):
+    the three working fields span only that plane and one bracket gives the locked wheel's
+    drive direction. Two locked wheels of four leave one twist (rotation about the crossing of
+    their axle lines, or translation along a common axle for opposite wheels): rank 1. Three:
+    rank 0. A free wheel of four leaves three working wheels that fix the twist: rank 3 at
+    once."""
+    p = RobotParams.regular(4)
+    modes = {m.mode: m for m in analyse_modes(p, max_failed=3, kinds=("locked", "free"))}
+    for j in (1, 2, 3, 4):
+        assert modes[j].rank == 3 and modes[j].brackets_needed == 1 and modes[j].controllable
+        assert _same(modes[j].symbolic.det, r**4 / (36 * L**2))
+        assert modes[f"{j}f"].brackets_needed == 0 and modes[f"{j}f"].controllable
+        assert _same(modes[f"{j}f"].symbolic.det, r**3 / (2 * L))
     for label in ("1+2", "1+3", "1+4", "2+3", "2+4", "3+4"):
-        assert modes[label].rank == 3 and modes[label].brackets_needed == 1
-    for label in ("1+2+3", "1+2+4", "1+3+4", "2+3+4"):
         assert modes[label].rank == 1 and not modes[label].controllable
+    for label in ("1+2+3", "1+2+4", "1+3+4", "2+3+4"):
+        assert modes[label].rank == 0 and not modes[label].controllable
 
 
 # ------------------------------------------------------------------------------------------
@@ -356,8 +369,8 @@ def test_cli_json_geometry_options() -> None:
     assert "numeric_check" not in out[3]
     out4 = _json(["--wheels", "4"])
     assert len(out4) == 1 + 4 + 6 and out4[0]["n_wheels"] == 4
-    assert all(d["rank"] == 3 for d in out4)
-    assert [d["brackets_needed"] for d in out4[1:5]] == [0, 0, 0, 0]
+    assert [d["rank"] for d in out4] == [3] * 5 + [1] * 6  # two locked constraints: one twist
+    assert [d["brackets_needed"] for d in out4[1:5]] == [1, 1, 1, 1]
 
 
 def test_cli_table() -> None:

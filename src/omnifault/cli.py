@@ -6,12 +6,15 @@ import contextlib
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from typer.core import TyperCommand
 
 from omnifault.campaign.cluster import CONNECT_TIMEOUT_S
+
+if TYPE_CHECKING:
+    from omnifault.model import RobotParams
 
 #: Figure formats of ``omnifault campaign`` and ``omnifault report`` (those of omnifault.viz).
 FIGURE_FORMATS = ("png", "svg", "pdf")
@@ -43,13 +46,25 @@ def fail(message: str, code: int = 2) -> None:
 @app.command("lie")
 def lie_command(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per mode."),
-    wheels: int = typer.Option(3, "--wheels", help="Number of evenly spaced wheels N (>= 3)."),
-    radius: float = typer.Option(0.05, "--radius", help="Wheel radius r [m] (> 0)."),
-    body_radius: float = typer.Option(
-        0.20, "--body-radius", help="Body radius L, centre to wheel contact [m] (> 0)."
+    wheels: int | None = typer.Option(
+        None, "--wheels", help="Number of evenly spaced wheels N (>= 3; default 3)."
+    ),
+    radius: float | None = typer.Option(None, "--radius", help="Wheel radius r [m] (> 0)."),
+    body_radius: float | None = typer.Option(
+        None, "--body-radius", help="Body radius L, centre to wheel contact [m] (> 0)."
     ),
     angles: str | None = typer.Option(
         None, "--angles", help="Wheel angles in degrees, comma separated (overrides --wheels)."
+    ),
+    preset: str | None = typer.Option(
+        None, "--preset", help="Named geometry: omni3, omni4-plus, omni4-x, mecanum4."
+    ),
+    lx: float | None = typer.Option(None, "--lx", help="Half wheelbase [m] (mecanum4)."),
+    ly: float | None = typer.Option(None, "--ly", help="Half track [m] (mecanum4)."),
+    kinds: str | None = typer.Option(
+        None, "--kinds",
+        help="Kinds each failed wheel takes, comma separated: locked, free (default: locked; "
+        "locked,free with --preset).",
     ),
     max_failed: int = typer.Option(
         2, "--max-failed", help="Analyse every set of up to this many failed wheels."
@@ -62,24 +77,20 @@ def lie_command(
     import json
 
     from omnifault.analysis import analyse_modes, numeric_check
-    from omnifault.model import RobotParams
 
     try:
-        if angles is not None:
-            try:
-                degs = [float(a) for a in angles.split(",") if a.strip()]
-            except ValueError:
-                fail(f"--angles must be comma-separated numbers in degrees, got {angles!r}")
-            params = RobotParams.from_degrees(
-                degs, wheel_radius=radius, body_radius=body_radius
-            )
-        else:
-            params = RobotParams.regular(wheels, wheel_radius=radius, body_radius=body_radius)
-        results = analyse_modes(params, max_failed=max_failed)
+        params = _lie_params(wheels, radius, body_radius, angles, preset, lx, ly)
+        kind_list = [k.strip() for k in (kinds or "").split(",") if k.strip()] or (
+            ["locked", "free"] if preset is not None else ["locked"]
+        )
+        results = analyse_modes(params, max_failed=max_failed, kinds=kind_list)
     except ValueError as exc:
         fail(str(exc))
         return
-    checks = [numeric_check(params, m.failed_wheels) for m in results] if check else []
+    checks = (
+        [numeric_check(params, m.failed_wheels, free=m.free_wheels) for m in results]
+        if check else []
+    )
 
     if as_json:
         out = []
@@ -105,9 +116,13 @@ def lie_command(
     from rich.table import Table
 
     angles_deg = ", ".join(f"{a:g}" for a in params.wheel_angles_deg)
+    where = (
+        f"at [{angles_deg}] deg" if params.wheels is None
+        else f"({preset or 'wheel list'}, contacts at [{angles_deg}] deg)"
+    )
     table = Table(
         title=(
-            f"Lie algebra rank condition: {params.n_wheels} wheels at [{angles_deg}] deg, "
+            f"Lie algebra rank condition: {params.n_wheels} wheels {where}, "
             f"r = {params.wheel_radius:g} m, L = {params.body_radius:g} m"
         ),
         box=box.SIMPLE_HEAD,
@@ -147,6 +162,38 @@ def lie_command(
     for m in results:
         if m.brackets:
             console.print(escape(f"mode {m.mode}: " + "; ".join(m.bracket_fields)), soft_wrap=True)
+
+def _lie_params(
+    wheels: int | None,
+    radius: float | None,
+    body_radius: float | None,
+    angles: str | None,
+    preset: str | None,
+    lx: float | None,
+    ly: float | None,
+) -> RobotParams:
+    """The geometry of ``omnifault lie``'s options (``ValueError`` names a bad one)."""
+    from omnifault.model import RobotParams
+
+    if preset is not None:
+        if wheels is not None or angles is not None:
+            raise ValueError("--preset sets the wheels: give it without --wheels and --angles")
+        given = {"wheel_radius": radius, "body_radius": body_radius, "lx": lx, "ly": ly}
+        return RobotParams.preset(preset, **{k: v for k, v in given.items() if v is not None})
+    if lx is not None or ly is not None:
+        raise ValueError("--lx and --ly go with --preset mecanum4")
+    r = 0.05 if radius is None else radius
+    L = 0.20 if body_radius is None else body_radius
+    if angles is not None:
+        try:
+            degs = [float(a) for a in angles.split(",") if a.strip()]
+        except ValueError:
+            raise ValueError(
+                f"--angles must be comma-separated numbers in degrees, got {angles!r}"
+            ) from None
+        return RobotParams.from_degrees(degs, wheel_radius=r, body_radius=L)
+    return RobotParams.regular(3 if wheels is None else wheels, wheel_radius=r, body_radius=L)
+
 
 # --- benchmarks: omnifault bench NAME [ARGS] (launchers of the scripts in benchmarks/) -----
 

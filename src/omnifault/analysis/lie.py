@@ -14,6 +14,16 @@ and ``theta_i``; for a given geometry the angles are substituted exactly (ration
 pi whose sine and cosine are radicals) or as rationals within 1e-16 of their floating-point
 sines and cosines.
 
+That is the three-wheel radial base. On any other geometry (N > 3, or a wheel list such as
+the ``mecanum4`` preset) and for either kind of failure the fields are those of the rolling
+constraints (:func:`constrained_fields`, :mod:`omnifault.model.constraints`): a locked wheel
+``j`` restricts the twist to ``J_j xi = 0``, a free wheel drives nothing, and
+``X_i = R_phi^T M e_i`` with the constant ``M`` of :func:`omnifault.model.twist_map`,
+computed exactly (positions as rationals, angles as radicals, ``r`` symbolic). Two locked
+wheels with independent constraints leave one twist (rank 1); one locked wheel leaves a plane
+that one bracket completes; free wheels only remove inputs (for three wheels a free wheel is
+held by its drag: the locked mode's fields).
+
 Rank condition
 --------------
 The accessibility distribution is grown layer by layer: the working fields, then the brackets
@@ -36,14 +46,22 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import lru_cache
-from itertools import combinations
+from itertools import combinations, product
 from typing import Any
 
 import numpy as np
 import sympy as sp
 from numpy.typing import ArrayLike, NDArray
 
-from omnifault.model import RobotParams, forward_kinematics
+from omnifault.model import (
+    RobotParams,
+    Wheel,
+    body_to_world,
+    fault_twist_map,
+    forward_kinematics,
+    twist_map,
+    wheel_row,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -55,6 +73,7 @@ __all__ = [
     "SymbolicMode",
     "Symbols",
     "analyse_modes",
+    "constrained_fields",
     "controllability",
     "lie_bracket",
     "mode_label",
@@ -122,13 +141,14 @@ def lie_bracket(Xa: sp.Matrix, Xb: sp.Matrix, q: sp.Matrix | None = None) -> sp.
     return (Xb.jacobian(q) * Xa - Xa.jacobian(q) * Xb).applyfunc(sp.expand)
 
 
-def mode_label(failed_wheels: Sequence[int]) -> int | str:
-    """``0`` healthy, ``j`` for wheel ``j`` alone, ``"1+2"`` for several failed wheels."""
+def mode_label(failed_wheels: Sequence[int], free: Sequence[int] = ()) -> int | str:
+    """``0`` healthy, ``j`` for wheel ``j`` alone, ``"1+2"`` for several failed wheels; a free
+    (free-spinning) wheel is marked ``f``: ``"2f"``, ``"1+3f"``."""
     if len(failed_wheels) == 0:
         return 0
-    if len(failed_wheels) == 1:
+    if len(failed_wheels) == 1 and not free:
         return int(failed_wheels[0])
-    return "+".join(str(w) for w in failed_wheels)
+    return "+".join(f"{w}f" if w in free else str(w) for w in failed_wheels)
 
 
 # --------------------------------------------------------------------------------------------
@@ -204,6 +224,131 @@ class SymbolicFields:
         return num / den
 
 
+def _radial_matrix(n_wheels: int, angles: tuple[float, ...] | None) -> tuple[sp.Matrix, bool]:
+    """The paper's ``S_b`` (eq. 6 at phi = 0: row i = ``[-sin theta_i, cos theta_i, L]``) with
+    the angles substituted (exactly when they allow it), or symbolic; and whether exact."""
+    th = theta_symbols(n_wheels)
+    template = sp.Matrix([[-sp.sin(t), sp.cos(t), SYMBOLS.L] for t in th])
+    if angles is None:
+        return template, True
+    subs: dict[sp.Expr, sp.Expr] = {}
+    exact = True
+    for t, a in zip(th, angles, strict=True):
+        s, c, ok = _exact_trig(float(a))
+        subs[sp.sin(t)] = s
+        subs[sp.cos(t)] = c
+        exact = exact and ok
+    return template.xreplace(subs), exact
+
+
+class _ExactTrig:
+    """``sin`` / ``cos`` of float angles as exact SymPy numbers (for :func:`wheel_row`)."""
+
+    def __init__(self) -> None:
+        self.exact = True
+
+    def sin(self, a: Any) -> sp.Expr:
+        s, _, ok = _exact_trig(float(a))
+        self.exact = self.exact and ok
+        return s
+
+    def cos(self, a: Any) -> sp.Expr:
+        _, c, ok = _exact_trig(float(a))
+        self.exact = self.exact and ok
+        return c
+
+
+def _exact_number(v: float) -> tuple[sp.Expr, bool]:
+    """A float as a short rational when it is one (0.2 -> 1/5), else its nearest rational."""
+    f = Fraction(v).limit_denominator(10**6)
+    if abs(float(f) - v) <= 1e-15 * max(1.0, abs(v)):
+        return sp.Rational(f.numerator, f.denominator), True
+    g = Fraction(v).limit_denominator(_MAX_TRIG_DENOMINATOR)
+    return sp.Rational(g.numerator, g.denominator), False
+
+
+def _general_matrix(wheels: tuple[Wheel, ...]) -> tuple[sp.Matrix, bool]:
+    """``J`` (``omega = J xi``) of a wheel list, exact, in the symbol ``r`` (each wheel's radius
+    is ``r`` times its ratio to the mean radius, as in :class:`omnifault.model.RobotParams`)."""
+    trig = _ExactTrig()
+    mean = float(np.mean([w.radius for w in wheels]))
+    rows, exact = [], True
+    for w in wheels:
+        (x, okx), (y, oky), (k, okk) = (_exact_number(v) for v in (w.x, w.y, w.radius / mean))
+        exact = exact and okx and oky and okk
+        rows.append(wheel_row(x, y, w.drive_angle, w.roller_angle, SYMBOLS.r * k, lib=trig))
+    return sp.Matrix(rows).applyfunc(sp.radsimp), exact and trig.exact
+
+
+class _SympyAlgebra:
+    """:class:`omnifault.model.constraints.LinearAlgebra` on exact SymPy matrices."""
+
+    def rows(self, A: Any, idx: Sequence[int]) -> Any:
+        return A.extract(list(idx), list(range(A.cols)))
+
+    def pinv(self, A: Any) -> Any:
+        return A.pinv().applyfunc(lambda e: sp.radsimp(sp.cancel(e)))
+
+    def null(self, A: Any) -> Any:
+        vs = A.nullspace()
+        return sp.Matrix.hstack(*vs) if vs else sp.zeros(A.cols, 0)
+
+    def eye(self, n: int) -> Any:
+        return sp.eye(n)
+
+    def zeros(self, m: int, n: int) -> Any:
+        return sp.zeros(m, n)
+
+    def set_columns(self, M: Any, idx: Sequence[int], block: Any) -> Any:
+        for k, i in enumerate(idx):
+            M[:, i] = block[:, k]
+        return M
+
+
+@lru_cache(maxsize=256)
+def constrained_fields(
+    params: RobotParams, locked: tuple[int, ...] = (), free: tuple[int, ...] = ()
+) -> SymbolicFields:
+    """Input fields ``X_i = R_phi^T M e_i`` of a base with locked and free wheels (cached).
+
+    ``M`` is :func:`omnifault.model.twist_map` evaluated exactly with SymPy: the locked wheels'
+    rolling constraints hold, the free wheels drive nothing (their drag settles only what the
+    others leave open). Columns of failed wheels are zero. In ``r`` and ``L`` for the radial
+    form, in ``r`` alone for a wheel list (positions substituted).
+
+    Parameters
+    ----------
+    params : RobotParams
+    locked, free : tuple of int
+        1-based, sorted, disjoint.
+    """
+    if params.wheels is None:
+        S_b, exact = _radial_matrix(params.n_wheels, tuple(params.wheel_angles))
+        J = S_b / SYMBOLS.r
+    else:
+        J, exact = _general_matrix(params.wheels)
+    M = twist_map(J, [w - 1 for w in locked], [w - 1 for w in free], la=_SympyAlgebra())
+    phi = SYMBOLS.phi
+    Rt = sp.Matrix([[sp.cos(phi), -sp.sin(phi), 0], [sp.sin(phi), sp.cos(phi), 0], [0, 0, 1]])
+    fields = tuple(
+        (Rt * M[:, i]).applyfunc(lambda e: sp.expand(sp.radsimp(e))) for i in range(M.cols)
+    )
+    return SymbolicFields(
+        n_wheels=params.n_wheels,
+        angles=tuple(float(a) for a in params.wheel_angles),
+        exact=exact,
+        fields=fields,
+        delta=None,
+        trig_pairs=((sp.sin(phi), sp.cos(phi)),),
+    )
+
+
+def _uses_inverse(params: RobotParams) -> bool:
+    """The three-wheel radial base: the fields are columns of ``r S_b^-1`` (the constraint
+    model gives the same ones, a free wheel being held by its drag)."""
+    return params.wheels is None and params.n_wheels == 3
+
+
 @lru_cache(maxsize=64)
 def symbolic_fields(n_wheels: int, angles: tuple[float, ...] | None = None) -> SymbolicFields:
     """Build ``X_i = R_phi^T (r S_b^+ e_i)`` symbolically (cached per geometry).
@@ -221,23 +366,12 @@ def symbolic_fields(n_wheels: int, angles: tuple[float, ...] | None = None) -> S
         len(angles) != n_wheels or not all(math.isfinite(float(a)) for a in angles)
     ):
         raise ValueError(f"angles must list {n_wheels} finite wheel angles [rad], got {angles!r}")
-    r, L, phi = SYMBOLS.r, SYMBOLS.L, SYMBOLS.phi
+    r, phi = SYMBOLS.r, SYMBOLS.phi
     th = theta_symbols(n_wheels)
-    # paper eq. 6 at phi = 0: row i = [-sin(theta_i), cos(theta_i), L]
-    template = sp.Matrix([[-sp.sin(t), sp.cos(t), L] for t in th])
     pairs: list[tuple[sp.Expr, sp.Expr]] = [(sp.sin(phi), sp.cos(phi))]
-    exact = True
+    S_b, exact = _radial_matrix(n_wheels, angles)
     if angles is None:
-        S_b = template
         pairs += [(sp.sin(t), sp.cos(t)) for t in th]
-    else:
-        subs: dict[sp.Expr, sp.Expr] = {}
-        for t, a in zip(th, angles, strict=True):
-            s, c, ok = _exact_trig(float(a))
-            subs[sp.sin(t)] = s
-            subs[sp.cos(t)] = c
-            exact = exact and ok
-        S_b = template.xreplace(subs)
     if n_wheels == 3:
         adj, det = S_b.adjugate(), sp.expand(S_b.det())
     else:  # least-squares pseudo-inverse (S_b^T S_b)^-1 S_b^T
@@ -356,6 +490,8 @@ def symbolic_mode(
     n_wheels: int,
     failed_wheels: tuple[int, ...],
     angles: tuple[float, ...] | None = None,
+    free: tuple[int, ...] = (),
+    params: RobotParams | None = None,
 ) -> SymbolicMode:
     """Grow the accessibility distribution of one fault mode and decide its rank (cached).
 
@@ -371,6 +507,11 @@ def symbolic_mode(
         Sorted, unique, 1-based wheels with ``gamma_j = 0``.
     angles : tuple of float, optional
         Wheel angles [rad]; ``None`` keeps them symbolic.
+    free : tuple of int
+        The failed wheels that spin freely (the others are locked).
+    params : RobotParams, optional
+        The geometry; when given (and not a three-wheel radial base), the fields are those of
+        :func:`constrained_fields` and ``angles`` is ignored.
     """
     if (
         not isinstance(failed_wheels, tuple)
@@ -381,7 +522,13 @@ def symbolic_mode(
             f"failed_wheels must be a sorted tuple of distinct wheel numbers 1..{n_wheels}, "
             f"got {failed_wheels!r}"
         )
-    sf = symbolic_fields(n_wheels, angles)
+    if not set(free) <= set(failed_wheels):
+        raise ValueError(f"free wheels {free!r} must be among the failed wheels {failed_wheels!r}")
+    if params is not None and not _uses_inverse(params):
+        locked = tuple(w for w in failed_wheels if w not in free)
+        sf = constrained_fields(params, locked, tuple(sorted(free)))
+    else:
+        sf = symbolic_fields(n_wheels, angles)
     working = tuple(i for i in range(1, n_wheels + 1) if i not in failed_wheels)
     vectors: dict[str, sp.Matrix] = {f"X{i}": sf.fields[i - 1] for i in working}
     depth = {name: 0 for name in vectors}
@@ -470,6 +617,8 @@ class ModeResult:
         ``0`` healthy, ``j`` wheel ``j`` locked, ``"1+2"`` for several failed wheels.
     failed_wheels, working_wheels : tuple of int
         1-based.
+    kinds : tuple of str
+        ``locked`` or ``free`` for each failed wheel.
     fields : tuple of str
         The working input fields, ``"X1 = [..., ..., ...]"`` in ``r, L, phi``.
     brackets : tuple of str
@@ -500,6 +649,7 @@ class ModeResult:
     n_wheels: int
     failed_wheels: tuple[int, ...]
     working_wheels: tuple[int, ...]
+    kinds: tuple[str, ...]
     fields: tuple[str, ...]
     brackets: tuple[str, ...]
     bracket_fields: tuple[str, ...]
@@ -516,6 +666,11 @@ class ModeResult:
     wheel_angles: tuple[float, ...]
     symbolic: SymbolicMode = field(repr=False, compare=False)
 
+    @property
+    def free_wheels(self) -> tuple[int, ...]:
+        """The failed wheels that spin freely."""
+        return tuple(w for w, k in zip(self.failed_wheels, self.kinds, strict=True) if k == "free")
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict (lists for tuples, no SymPy objects)."""
         return {
@@ -523,6 +678,7 @@ class ModeResult:
             "n_wheels": self.n_wheels,
             "failed_wheels": list(self.failed_wheels),
             "working_wheels": list(self.working_wheels),
+            "kinds": list(self.kinds),
             "fields": list(self.fields),
             "brackets": list(self.brackets),
             "bracket_fields": list(self.bracket_fields),
@@ -556,6 +712,15 @@ def _check_failed(params: RobotParams, failed_wheels: Iterable[int]) -> tuple[in
     if len(set(wheels)) != len(wheels):
         raise ValueError(f"failed_wheels must not repeat a wheel, got {wheels}")
     return tuple(sorted(int(w) for w in wheels))
+
+
+def _check_free(
+    params: RobotParams, failed: tuple[int, ...], free: Iterable[int]
+) -> tuple[int, ...]:
+    out = _check_failed(params, free)
+    if not set(out) <= set(failed):
+        raise ValueError(f"free wheels {list(out)} must be among the failed wheels {list(failed)}")
+    return out
 
 
 def _display(expr: sp.Expr, exact: bool) -> str:
@@ -609,15 +774,20 @@ def _vector_str_cached(v: sp.ImmutableMatrix, exact: bool) -> str:
     return "[" + ", ".join([str(parts[0]), str(parts[1]), _display(w, exact)]) + "]"
 
 
-def controllability(params: RobotParams, failed_wheels: Iterable[int] = ()) -> ModeResult:
-    """Decide the Lie algebra rank condition for one set of failed (locked) wheels.
+def controllability(
+    params: RobotParams, failed_wheels: Iterable[int] = (), free: Iterable[int] = ()
+) -> ModeResult:
+    """Decide the Lie algebra rank condition for one set of failed wheels.
 
     Parameters
     ----------
     params : RobotParams
-        Geometry (``wheel_radius``, ``body_radius``, ``wheel_angles``).
+        Geometry (radial or a wheel list).
     failed_wheels : iterable of int
-        1-based wheels with ``gamma_j = 0``; empty for the healthy mode.
+        1-based failed wheels; empty for the healthy mode.
+    free : iterable of int
+        Those of ``failed_wheels`` that spin freely; the others are locked (a rolling
+        constraint, :mod:`omnifault.model.constraints`).
 
     Returns
     -------
@@ -632,16 +802,18 @@ def controllability(params: RobotParams, failed_wheels: Iterable[int] = ()) -> M
     if not isinstance(params, RobotParams):
         raise ValueError(f"params must be a RobotParams, got {type(params).__name__}")
     failed = _check_failed(params, failed_wheels)
-    sm = symbolic_mode(params.n_wheels, failed, tuple(params.wheel_angles))
+    free_set = _check_free(params, failed, free)
+    sm = symbolic_mode(params.n_wheels, failed, tuple(params.wheel_angles), free_set, params)
     exact = sm.fields.exact
     point = {SYMBOLS.r: params.wheel_radius, SYMBOLS.L: params.body_radius}
     det_value = float(sm.det.subs(point | {SYMBOLS.phi: 0.0}))
     brackets = tuple(b for b in sm.basis if sm.depth[b] > 0)
     return ModeResult(
-        mode=mode_label(failed),
+        mode=mode_label(failed, free_set),
         n_wheels=params.n_wheels,
         failed_wheels=failed,
         working_wheels=sm.working_wheels,
+        kinds=tuple("free" if w in free_set else "locked" for w in failed),
         fields=tuple(
             f"X{i} = {_vector_str(sm.vectors[f'X{i}'], exact)}" for i in sm.working_wheels
         ),
@@ -663,7 +835,10 @@ def controllability(params: RobotParams, failed_wheels: Iterable[int] = ()) -> M
 
 
 def analyse_modes(
-    params: RobotParams, include_double: bool = True, max_failed: int | None = None
+    params: RobotParams,
+    include_double: bool = True,
+    max_failed: int | None = None,
+    kinds: Sequence[str] = ("locked",),
 ) -> list[ModeResult]:
     """Controllability of the healthy mode, every single and (optionally) multiple failure.
 
@@ -674,12 +849,19 @@ def analyse_modes(
         Also analyse every pair of failed wheels.
     max_failed : int, optional
         Analyse every set of up to this many failed wheels (overrides ``include_double``).
+    kinds : sequence of {"locked", "free"}
+        Every failed wheel takes each of these kinds in turn (every combination).
 
     Returns
     -------
     list of ModeResult
-        Mode 0, modes 1..N, then the multiple failures in lexicographic order.
+        Mode 0, modes 1..N, then the multiple failures in lexicographic order; with several
+        kinds, each set of wheels with its kinds in order (all locked first).
     """
+    allowed = ("locked", "free")
+    kinds = tuple(kinds)
+    if not kinds or any(k not in allowed for k in kinds) or len(set(kinds)) != len(kinds):
+        raise ValueError(f"kinds must be distinct values of {', '.join(allowed)}; got {kinds!r}")
     n = params.n_wheels
     if max_failed is None:
         max_failed = 2 if include_double else 1
@@ -688,7 +870,12 @@ def analyse_modes(
     sets: list[tuple[int, ...]] = [()]
     for k in range(1, max_failed + 1):
         sets += list(combinations(range(1, n + 1), k))
-    return [controllability(params, s) for s in sets]
+    out = []
+    for s in sets:
+        for assign in product(kinds, repeat=len(s)):
+            free = [w for w, kind in zip(s, assign, strict=True) if kind == "free"]
+            out.append(controllability(params, s, free))
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -742,6 +929,7 @@ def numeric_check(
     failed_wheels: Iterable[int] = (),
     phis: ArrayLike | None = None,
     rng: np.random.Generator | None = None,
+    free: Iterable[int] = (),
 ) -> NumericCheck:
     """Re-derive the accessibility distribution numerically and compare with the SymPy one.
 
@@ -758,11 +946,16 @@ def numeric_check(
         Headings [rad]; default 73 points on [-pi, pi].
     rng : numpy.random.Generator, optional
         Draws the positions ``x, y`` [m] (the fields must not depend on them); zero without it.
+    free : iterable of int
+        Those of ``failed_wheels`` that spin freely. Beyond the three-wheel radial base the
+        fields are ``R_phi^T M e_i`` with ``M`` from :func:`omnifault.model.fault_twist_map`
+        (SVD null spaces, floats), against the exact SymPy ``M``.
     """
     import casadi as ca
 
     failed = _check_failed(params, failed_wheels)
-    res = controllability(params, failed)
+    free_set = _check_free(params, failed, free)
+    res = controllability(params, failed, free_set)
     sm = res.symbolic
     grid = np.linspace(-np.pi, np.pi, 73) if phis is None else np.asarray(phis, dtype=float)
     if grid.ndim != 1 or grid.size == 0 or not np.all(np.isfinite(grid)):
@@ -774,10 +967,14 @@ def numeric_check(
     q = ca.SX.sym("q", 3)
     n = params.n_wheels
     num: dict[str, Any] = {}
+    locked = [w for w in failed if w not in free_set]
+    M = None if _uses_inverse(params) else fault_twist_map(params, locked, free_set)
     for i in sm.working_wheels:
         e = np.zeros(n)
         e[i - 1] = 1.0
-        num[f"X{i}"] = forward_kinematics(params, q[2], e)
+        num[f"X{i}"] = (
+            forward_kinematics(params, q[2], e) if M is None else body_to_world(q[2], M @ e)
+        )
     # the same bracket layers, grown and ranked numerically, independently of the symbolic basis
     base = list(num)
     layer = base

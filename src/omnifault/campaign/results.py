@@ -40,6 +40,7 @@ from typing import Any
 import pandas as pd
 
 from omnifault.campaign.journal import JOURNAL, Journal
+from omnifault.config import RobotConfig
 from omnifault.sim.result import TIMING_FIELDS
 from omnifault.sim.table import is_scalar, metrics_columns
 
@@ -93,7 +94,7 @@ def make_record(
         "metrics": outcome.get("metrics"),
         "path_xy": outcome.get("path_xy"),
         "layout": layout_of(sc),
-        "n_wheels": len(sc["robot"]["wheel_angles_deg"]) if sc else None,
+        "n_wheels": RobotConfig.model_validate(sc["robot"]).n_wheels if sc else None,
         "dt": sc["dt"] if sc else None,
         "worker": outcome.get("worker"),
         "elapsed_s": outcome.get("elapsed_s"),

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from omnifault.config import RobotConfig
 from omnifault.sim.metrics import DetectionMetrics, FaultRecord, MissionMetrics, SolverMetrics
 
 
@@ -70,7 +71,7 @@ def synthetic_run(
     if sleep_s:
         time.sleep(sleep_s)
     rng = np.random.default_rng([int(seed), zlib.crc32(controller.encode())])
-    n = len(scenario["robot"]["wheel_angles_deg"])
+    n = RobotConfig.model_validate(scenario["robot"]).n_wheels
     duration = float(scenario["duration"])
     dt = float(scenario["dt"])
     wps = np.array([w[:2] for w in scenario["waypoints"]], dtype=float)

@@ -5,6 +5,8 @@ A scenario is a YAML mapping whose field names are the public format::
     name: paper
     robot: {wheel_radius: 0.05, body_radius: 0.20, wheel_angles_deg: [0, 120, 240],
             max_wheel_speed: 20.0, footprint_radius: 0.25}
+    # or robot: {preset: mecanum4, lx: 0.25}    (omni3, omni4-plus, omni4-x, mecanum4)
+    # or robot: {wheels: [{x, y, drive_angle_deg, roller_angle_deg, radius, max_speed}, ...]}
     dt: 0.1
     duration: 60.0
     start: [0.0, 0.0, 0.0]

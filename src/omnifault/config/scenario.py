@@ -24,7 +24,15 @@ from omnifault.config.runtime import NavigatorSettings
 from omnifault.config.types import Strict
 from omnifault.control import NMPCSettings
 from omnifault.estimation import DetectorSettings
-from omnifault.model import Fault, FaultKind, FaultSchedule, Obstacle, RobotParams
+from omnifault.model import (
+    PRESETS,
+    Fault,
+    FaultKind,
+    FaultSchedule,
+    Obstacle,
+    RobotParams,
+    Wheel,
+)
 
 #: Limits that keep a scenario's cost bounded and known before it runs (a file beyond them is
 #: refused when it is loaded, in well under a second).
@@ -38,9 +46,56 @@ MAX_OBSTACLE_SPEED = 100.0  # |vx|, |vy| of a moving obstacle [m/s]
 MAX_TIME_S = 1.0e6  # |t| of path knots and of at_time [s]
 
 
-class RobotConfig(Strict):
-    """Geometry and wheel-speed limit of the base (physically plausible ranges)."""
+class WheelConfig(Strict):
+    """One wheel of the general form (:class:`omnifault.model.geometry.Wheel`), in degrees."""
 
+    x: float = Field(ge=-20.0, le=20.0, description="contact point x on the body [m]")
+    y: float = Field(ge=-20.0, le=20.0, description="contact point y on the body [m]")
+    drive_angle_deg: float = Field(
+        ge=-3600.0, le=3600.0, description="direction the contact moves at a positive speed [deg]"
+    )
+    roller_angle_deg: float = Field(
+        90.0, ge=-3600.0, le=3600.0,
+        description="axle to roller axis [deg]: 90 omni, 45 or 135 mecanum",
+    )
+    radius: float | None = Field(
+        None, gt=0, le=2.0, description="wheel radius [m] (default robot.wheel_radius)"
+    )
+    max_speed: float | None = Field(
+        None, gt=0, le=1.0e4, description="speed bound [rad/s] (default robot.max_wheel_speed)"
+    )
+
+    @model_serializer(mode="wrap")
+    def _without_unset(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return {k: v for k, v in handler(self).items() if v is not None}
+
+    def to_wheel(self, radius: float, max_speed: float) -> Wheel:
+        return Wheel(
+            self.x, self.y, math.radians(self.drive_angle_deg),
+            math.radians(self.roller_angle_deg),
+            radius if self.radius is None else self.radius,
+            max_speed if self.max_speed is None else self.max_speed,
+        )  # fmt: skip
+
+
+#: Fields of the radial form that a preset or a wheel list replaces.
+_RADIAL_ONLY = ("body_radius", "wheel_angles_deg")
+
+
+class RobotConfig(Strict):
+    """Geometry and wheel-speed limit of the base (physically plausible ranges), in one of
+    three forms:
+
+    * radial (today's): ``wheel_radius, body_radius, wheel_angles_deg``;
+    * a preset (:data:`omnifault.model.PRESETS`) with any of its fields overridden:
+      ``{preset: mecanum4, lx: 0.25}``;
+    * a wheel list: ``{wheels: [{x, y, drive_angle_deg, roller_angle_deg, radius, max_speed},
+      ...]}``, ``wheel_radius`` and ``max_wheel_speed`` being the defaults of every wheel.
+
+    Fields that a form does not use are refused, naming them.
+    """
+
+    preset: str | None = Field(None, description="named geometry: " + ", ".join(PRESETS))
     wheel_radius: float = Field(0.05, gt=0, le=2.0, description="wheel radius r [m]")
     body_radius: float = Field(
         0.20, ge=0.01, le=20.0, description="centre to wheel contact L [m]"
@@ -48,6 +103,11 @@ class RobotConfig(Strict):
     wheel_angles_deg: list[float] = Field(
         default_factory=lambda: [0.0, 120.0, 240.0], min_length=3, max_length=16,
         description="wheel mounting angles [deg]",
+    )
+    lx: float | None = Field(None, gt=0, le=20.0, description="half wheelbase [m] (mecanum4)")
+    ly: float | None = Field(None, gt=0, le=20.0, description="half track [m] (mecanum4)")
+    wheels: list[WheelConfig] | None = Field(
+        None, min_length=3, max_length=16, description="the general form: every wheel"
     )
     max_wheel_speed: float = Field(
         20.0, gt=0, le=1.0e4, description="wheel speed bound [rad/s]"
@@ -71,10 +131,55 @@ class RobotConfig(Strict):
 
     @model_validator(mode="after")
     def _geometry(self) -> RobotConfig:
+        given = self.model_fields_set
+        if self.preset is not None and self.wheels is not None:
+            raise ValueError("give either preset or wheels, not both")
+        if self.preset is not None and self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {self.preset!r}")
+        takes: tuple[str, ...] = ()
+        if self.preset is not None:
+            takes = PRESETS[self.preset]
+            bad = [n for n in (*_RADIAL_ONLY, "lx", "ly") if n in given and n not in takes]
+            what = f"the {self.preset} preset"
+        elif self.wheels is not None:
+            bad = [n for n in (*_RADIAL_ONLY, "lx", "ly") if n in given]
+            what = "a wheel list (set them on the wheels)"
+        else:
+            bad = [n for n in ("lx", "ly") if n in given]
+            what = "the radial form (they belong to the mecanum4 preset)"
+        if bad:
+            raise ValueError(f"{', '.join(bad)} cannot be set with {what}")
         self.to_params()
         return self
 
+    @model_serializer(mode="wrap")
+    def _form(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        out = handler(self)
+        if self.preset is None and self.wheels is None:  # the radial form reads as it always did
+            return {k: v for k, v in out.items() if k not in ("preset", "lx", "ly", "wheels")}
+        drop = {*_RADIAL_ONLY, "lx", "ly"} if self.wheels is not None else {"wheels"}
+        if self.preset is not None:
+            drop |= {n for n in (*_RADIAL_ONLY, "lx", "ly") if n not in PRESETS[self.preset]}
+        return {k: v for k, v in out.items() if k not in drop and (v is not None or k in (
+            "max_wheel_accel",))}
+
+    @property
+    def n_wheels(self) -> int:
+        if self.wheels is not None:
+            return len(self.wheels)
+        if self.preset is not None:
+            return self.to_params().n_wheels
+        return len(self.wheel_angles_deg)
+
     def to_params(self) -> RobotParams:
+        if self.wheels is not None:
+            return RobotParams.from_wheels(
+                [w.to_wheel(self.wheel_radius, self.max_wheel_speed) for w in self.wheels],
+                max_wheel_accel=self.max_wheel_accel,
+            )
+        if self.preset is not None:
+            opts = {n: getattr(self, n) for n in PRESETS[self.preset] if n in self.model_fields_set}
+            return RobotParams.preset(self.preset, **opts)
         return RobotParams.from_degrees(
             self.wheel_angles_deg,
             wheel_radius=self.wheel_radius,
@@ -282,11 +387,16 @@ class Scenario(Strict):
         self._check_faults()
         self._check_clear_of_obstacles()
         pct = self.plant.mismatch.wheel_radius_pct
-        n = len(self.robot.wheel_angles_deg)
+        n = self.robot.n_wheels
         if isinstance(pct, list) and len(pct) != n:
             raise ValueError(
                 f"plant.mismatch.wheel_radius_pct lists {len(pct)} values but the robot has "
                 f"{n} wheels"
+            )
+        if self.plant.type == "mujoco" and self.robot_params().wheels is not None:
+            raise ValueError(
+                "plant.type = mujoco builds radial omni wheels only: the robot's wheel list or "
+                "mecanum4 preset needs plant: kinematic"
             )
         if self.controller.dt != self.dt:
             # the controller's sample time is the scenario's
@@ -294,7 +404,7 @@ class Scenario(Strict):
         return self
 
     def _check_faults(self) -> None:
-        n = len(self.robot.wheel_angles_deg)
+        n = self.robot.n_wheels
         wheels = [f.wheel for f in self.faults]
         for i, f in enumerate(self.faults):
             if f.wheel > n:
@@ -361,7 +471,7 @@ class Scenario(Strict):
         return [f.to_fault() for f in self.faults]
 
     def fault_schedule(self) -> FaultSchedule:
-        return FaultSchedule(self.fault_list(), n_wheels=len(self.robot.wheel_angles_deg))
+        return FaultSchedule(self.fault_list(), n_wheels=self.robot.n_wheels)
 
     def waypoint_array(self) -> np.ndarray:
         return np.array([w[:2] for w in self.waypoints], dtype=float)

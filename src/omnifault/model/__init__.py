@@ -1,5 +1,12 @@
 """Kinematics, fault modes and obstacles of an N-wheel omnidirectional base."""
 
+from omnifault.model.constraints import (
+    constraint_projection,
+    fault_sets,
+    fault_twist_map,
+    feasible_twists,
+    twist_map,
+)
 from omnifault.model.faults import (
     Fault,
     FaultKind,
@@ -8,7 +15,9 @@ from omnifault.model.faults import (
     locked_gamma,
     mode_gamma,
 )
+from omnifault.model.geometry import Wheel, mecanum_wheels, radial_omni_wheels, wheel_row
 from omnifault.model.kinematics import (
+    PRESETS,
     CasadiKinematics,
     RobotParams,
     actual_wheel_speeds,
@@ -36,6 +45,7 @@ from omnifault.model.obstacles import (
 )
 
 __all__ = [
+    "PRESETS",
     "CasadiKinematics",
     "Fault",
     "FaultKind",
@@ -43,25 +53,34 @@ __all__ = [
     "Obstacle",
     "ObstacleForecast",
     "RobotParams",
+    "Wheel",
     "actual_wheel_speeds",
     "body_to_world",
     "body_twist",
     "calibrated_twist",
     "casadi_kinematics",
     "clearance",
+    "constraint_projection",
     "clearance_at",
+    "fault_sets",
+    "fault_twist_map",
     "fault_vectors",
+    "feasible_twists",
     "forward_kinematics",
     "inverse_kinematics",
     "locked_gamma",
+    "mecanum_wheels",
     "min_clearance",
     "mode_gamma",
     "obstacle_positions",
+    "radial_omni_wheels",
     "rotation",
     "se2_exp",
     "step_exact",
     "step_rk4",
+    "twist_map",
     "wheel_matrix",
+    "wheel_row",
     "world_to_body",
     "wrap_angle",
 ]

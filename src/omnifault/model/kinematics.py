@@ -21,6 +21,7 @@ the NMPC, the Kalman filters and the simulator all evaluate these very equations
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +30,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from omnifault.model.geometry import Wheel, mecanum_wheels, radial_omni_wheels, wheel_row
 from omnifault.model.validation import check_finite
 
 FloatArray = NDArray[np.float64]
@@ -60,6 +62,23 @@ def _matvec(matrix: FloatArray, v: Any) -> Any:
     return matrix @ np.asarray(v, dtype=float)
 
 
+#: Named geometries of :meth:`RobotParams.preset` and the fields each one takes.
+PRESETS: dict[str, tuple[str, ...]] = {
+    "omni3": ("wheel_radius", "body_radius", "max_wheel_speed", "max_wheel_accel"),
+    "omni4-plus": ("wheel_radius", "body_radius", "max_wheel_speed", "max_wheel_accel"),
+    "omni4-x": ("wheel_radius", "body_radius", "max_wheel_speed", "max_wheel_accel"),
+    "mecanum4": ("lx", "ly", "wheel_radius", "max_wheel_speed", "max_wheel_accel"),
+}
+_PRESET_ANGLES_DEG = {
+    "omni3": (0.0, 120.0, 240.0), "omni4-plus": (0.0, 90.0, 180.0, 270.0),
+    "omni4-x": (45.0, 135.0, 225.0, 315.0),
+}
+#: Half wheelbase and half track [m] of the ``mecanum4`` preset.
+MECANUM_LX, MECANUM_LY = 0.20, 0.15
+#: Fields that a general (wheel list) geometry derives from its wheels.
+_DERIVED = ("wheel_radius", "body_radius", "wheel_angles", "max_wheel_speed")
+
+
 def wrap_angle(a: Any) -> Any:
     """Wrap an angle (or array of angles) to (-pi, pi].
 
@@ -77,7 +96,19 @@ def wrap_angle(a: Any) -> Any:
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Geometry and limits of an N-wheel omni base.
+    """Geometry and limits of an N-wheel omnidirectional base.
+
+    Two forms. The *radial* form (the default) is the paper's: omni wheels of one radius at
+    one body radius ``L`` and mounting angles ``theta_i``, driving tangentially. The *general*
+    form lists the wheels (:class:`omnifault.model.geometry.Wheel`: position, drive direction,
+    roller angle, radius, speed limit), for mecanum and other bases; ``wheel_radius``,
+    ``body_radius``, ``wheel_angles`` and ``max_wheel_speed`` are then derived from the wheels
+    (mean radius, farthest contact, contact bearings, smallest limit) and serve the figures and
+    the NMPC's common bound. :meth:`preset` builds the named ones.
+
+    In both forms ``S_body = wheel_radius * J`` where ``omega = J xi`` maps the body twist
+    ``xi = [vx, vy, w]`` to the wheel speeds (:func:`omnifault.model.geometry.wheel_row`); for
+    the radial form it is the paper's ``S_b`` with rows ``[-sin theta_i, cos theta_i, L]``.
 
     Parameters
     ----------
@@ -93,6 +124,8 @@ class RobotParams:
         Bound on each wheel's angular acceleration [rad/s^2], > 0 (``None``: unbounded). The
         NMPC keeps every planned change of command within ``max_wheel_accel * dt`` per step and
         the plants' motors cannot change speed faster.
+    wheels : tuple of Wheel, optional
+        The general form (N >= 3 wheels); ``None``: the radial form.
 
     Examples
     --------
@@ -100,6 +133,8 @@ class RobotParams:
     3
     >>> RobotParams.regular(4).wheel_angles_deg
     (0.0, 90.0, 180.0, 270.0)
+    >>> RobotParams.preset("mecanum4").J.round(9).tolist()[0]
+    [20.0, -20.0, -7.0]
     """
 
     wheel_radius: float = 0.05
@@ -107,10 +142,13 @@ class RobotParams:
     wheel_angles: tuple[float, ...] = (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
     max_wheel_speed: float = 20.0
     max_wheel_accel: float | None = None
+    wheels: tuple[Wheel, ...] | None = None
     S_body: FloatArray = field(init=False, repr=False, compare=False)
     S_body_pinv: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if self.wheels is not None:
+            self._derive_from_wheels()
         check_finite("wheel_radius", self.wheel_radius)
         check_finite("body_radius", self.body_radius)
         check_finite("max_wheel_speed", self.max_wheel_speed)
@@ -135,19 +173,117 @@ class RobotParams:
             check_finite(f"wheel_angles[{i}]", a)
         object.__setattr__(self, "wheel_angles", angles)
         th = np.array(angles)
-        S_b = np.column_stack([-np.sin(th), np.cos(th), np.full(th.shape, self.body_radius)])
+        if self.wheels is None:
+            S_b = np.column_stack([-np.sin(th), np.cos(th), np.full(th.shape, self.body_radius)])
+        else:
+            S_b = self.wheel_radius * np.array(
+                [wheel_row(w.x, w.y, w.drive_angle, w.roller_angle, w.radius) for w in self.wheels]
+            )
         sv = np.linalg.svd(S_b, compute_uv=False)
         if sv[-1] < 1e-9 * max(sv[0], 1.0):
+            what = (
+                f"wheel_angles {np.degrees(th).round(3).tolist()} deg" if self.wheels is None
+                else "the wheels' positions, drive and roller angles"
+            )
             raise ValueError(
-                f"wheel_angles {np.degrees(th).round(3).tolist()} deg make the wheel matrix S "
-                f"rank-deficient (singular values {sv.round(6).tolist()}); the base could not "
-                "move in every direction"
+                f"{what} make the wheel matrix S rank-deficient (singular values "
+                f"{sv.round(6).tolist()}); the base could not move in every direction"
             )
         S_b.setflags(write=False)
         pinv = np.linalg.pinv(S_b)
         pinv.setflags(write=False)
         object.__setattr__(self, "S_body", S_b)
         object.__setattr__(self, "S_body_pinv", pinv)
+
+    def _derive_from_wheels(self) -> None:
+        wheels = tuple(self.wheels or ())
+        if len(wheels) < 3:
+            raise ValueError(f"wheels must list at least 3 wheels, got {len(wheels)}")
+        for i, w in enumerate(wheels):
+            if not isinstance(w, Wheel):
+                raise ValueError(f"wheels[{i}] must be a Wheel, got {type(w).__name__}")
+            w.check(f"wheels[{i}]")
+        derived: dict[str, Any] = {
+            "wheel_radius": float(np.mean([w.radius for w in wheels])),
+            "body_radius": max(math.hypot(w.x, w.y) for w in wheels),
+            "wheel_angles": tuple(math.atan2(w.y, w.x) for w in wheels),
+            "max_wheel_speed": min(w.max_speed for w in wheels),
+        }
+        defaults = {f.name: f.default for f in dataclasses.fields(RobotParams)}
+        for name in _DERIVED:
+            given = getattr(self, name)
+            if name == "wheel_angles":
+                given = tuple(float(a) for a in given)
+            if given != defaults[name] and given != derived[name]:
+                raise ValueError(
+                    f"{name} = {given!r} conflicts with the wheels, which give "
+                    f"{derived[name]!r}: set it on the wheels instead"
+                )
+        object.__setattr__(self, "wheels", wheels)
+        for name, value in derived.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_wheels(
+        cls, wheels: tuple[Wheel, ...] | list[Wheel], max_wheel_accel: float | None = None
+    ) -> RobotParams:
+        """The general form: a base with these wheels."""
+        return cls(wheels=tuple(wheels), max_wheel_accel=max_wheel_accel)
+
+    @classmethod
+    def preset(cls, name: str, **overrides: float | None) -> RobotParams:
+        """A named geometry, with any of its fields overridden.
+
+        ``omni3`` (the default ``RobotParams()``), ``omni4-plus`` (omni wheels at 0, 90, 180,
+        270 deg), ``omni4-x`` (at 45, 135, 225, 315 deg), each with ``wheel_radius``,
+        ``body_radius``, ``max_wheel_speed``, ``max_wheel_accel``; ``mecanum4``
+        (:func:`omnifault.model.geometry.mecanum_wheels`) with ``lx`` (half wheelbase, 0.20 m),
+        ``ly`` (half track, 0.15 m), ``wheel_radius``, ``max_wheel_speed``, ``max_wheel_accel``.
+        """
+        if name not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {name!r}")
+        unknown = sorted(set(overrides) - set(PRESETS[name]))
+        if unknown:
+            raise ValueError(
+                f"preset {name} takes {', '.join(PRESETS[name])}; got {', '.join(unknown)}"
+            )
+        opts = {k: v for k, v in overrides.items() if v is not None or k == "max_wheel_accel"}
+        if name != "mecanum4":
+            return cls.from_degrees(_PRESET_ANGLES_DEG[name], **opts)
+        lx = float(opts.pop("lx", MECANUM_LX) or 0.0)
+        ly = float(opts.pop("ly", MECANUM_LY) or 0.0)
+        for label, v in (("lx", lx), ("ly", ly)):
+            check_finite(label, v)
+            if v <= 0:
+                raise ValueError(f"{label} must be > 0 m, got {v}")
+        r = float(opts.pop("wheel_radius", 0.05) or 0.0)
+        top = float(opts.pop("max_wheel_speed", 20.0) or 0.0)
+        for label, v in (("wheel_radius", r), ("max_wheel_speed", top)):
+            check_finite(label, v)
+            if v <= 0:
+                raise ValueError(f"{label} must be > 0, got {v}")
+        accel = opts.pop("max_wheel_accel", None)
+        return cls.from_wheels(mecanum_wheels(lx, ly, r, top), max_wheel_accel=accel)
+
+    def as_wheels(self) -> tuple[Wheel, ...]:
+        """The wheels of either form (the radial form's written out)."""
+        if self.wheels is not None:
+            return self.wheels
+        return radial_omni_wheels(
+            self.wheel_angles, self.body_radius, self.wheel_radius, self.max_wheel_speed
+        )
+
+    @property
+    def J(self) -> FloatArray:
+        """``omega = J xi``: wheel speeds [rad/s] of a body twist (N x 3), ``S_body / r``."""
+        return self.S_body / self.wheel_radius
+
+    @property
+    def wheel_speed_limits(self) -> FloatArray:
+        """Each wheel's speed bound [rad/s], (N,)."""
+        if self.wheels is None:
+            return np.full(self.n_wheels, self.max_wheel_speed)
+        return np.array([w.max_speed for w in self.wheels])
 
     @classmethod
     def regular(cls, n_wheels: int = 3, **kwargs: float) -> RobotParams:
@@ -171,7 +307,14 @@ class RobotParams:
         return tuple(round(math.degrees(a), 9) for a in self.wheel_angles)
 
     def scaled(self, radius_factor: float = 1.0, body_factor: float = 1.0) -> RobotParams:
-        """A copy with r and L multiplied (model-mismatch studies)."""
+        """A copy with r and L multiplied (model-mismatch studies); in the general form every
+        wheel's radius and contact position."""
+        if self.wheels is not None:
+            return RobotParams.from_wheels(
+                [dataclasses.replace(w, x=w.x * body_factor, y=w.y * body_factor,
+                                     radius=w.radius * radius_factor) for w in self.wheels],
+                max_wheel_accel=self.max_wheel_accel,
+            )  # fmt: skip
         return RobotParams(
             wheel_radius=self.wheel_radius * radius_factor,
             body_radius=self.body_radius * body_factor,

@@ -66,7 +66,7 @@ def as_scenario(scenario: Scenario | dict[str, Any] | str) -> Scenario:
 def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
     """The plant a scenario asks for (kinematic by default, MuJoCo with ``plant: mujoco``)."""
     pc = sc.plant
-    n = len(sc.robot.wheel_angles_deg)
+    n = sc.robot.n_wheels
     factors = pc.mismatch.wheel_factors(n)
     uniform = len(set(factors)) == 1
     true_params = sc.robot_params().scaled(
@@ -132,7 +132,8 @@ def sense_obstacles(ctrl: Controller, sensor: ObstacleSensor | None, t: float) -
 
 def _params_key(p: RobotParams) -> tuple[Any, ...]:
     """What the compiled NMPC depends on (the acceleration bound is its rate limit)."""
-    return (p.wheel_radius, p.body_radius, p.wheel_angles, p.max_wheel_speed, p.max_wheel_accel)
+    return (p.wheel_radius, p.body_radius, p.wheel_angles, p.max_wheel_speed, p.max_wheel_accel,
+            p.wheels)
 
 
 class Simulator:

@@ -208,6 +208,11 @@ def build_mjcf(
     """MJCF text of the base (see the module notes) with physics step ``timestep`` [s];
     ``wheel_radii`` (n,) [m] gives each wheel its own radius (default ``params.wheel_radius``),
     each axle at its own height above the floor."""
+    if params.wheels is not None:
+        raise ValueError(
+            "the MuJoCo plant builds radial omni wheels only (robot.wheel_angles_deg, or the "
+            "omni3, omni4-plus and omni4-x presets); use plant: kinematic for this geometry"
+        )
     s = settings
     r, L = params.wheel_radius, params.body_radius
     radii = (

@@ -23,7 +23,14 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from omnifault.model import FaultSchedule, RobotParams, body_twist, se2_exp, step_exact
+from omnifault.model import (
+    FaultSchedule,
+    RobotParams,
+    body_twist,
+    fault_sets,
+    fault_twist_map,
+    se2_exp,
+)
 from omnifault.sim.motors import Motors
 
 FloatArray = NDArray[np.float64]
@@ -51,6 +58,15 @@ class PathSampling(Protocol):
 class KinematicPlant:
     """Exact kinematics with the true faults, wheel-speed noise, motors, calibration errors and
     slip.
+
+    Failed wheels act as rolling constraints (:mod:`omnifault.model.constraints`): a locked
+    wheel's contact cannot move along its drive direction, a free wheel drives and constrains
+    nothing (its drag sets only what the others leave open), and wheel speeds that do not fit
+    are resolved by least squares of the contact-velocity mismatch. ``last_contact_slip`` (N,)
+    holds each wheel's mismatch ``r_i (J_i xi - omega_i)`` [m/s] over the last step (0 for a
+    free wheel, whose speed ``J_i xi`` is then its actual one) and ``last_slip_speed`` its norm
+    [m/s]. Three wheels, and any base without a locked or free wheel, take the paper's
+    ``r S_b^+`` (the same twist: the system is square, or no constraint is involved).
 
     Parameters
     ----------
@@ -113,9 +129,19 @@ class KinematicPlant:
         self.slip_directional = float(slip_directional)
         th = np.asarray(params.wheel_angles)
         self._axle = np.column_stack([np.cos(th), np.sin(th)])  # contact's axle directions
+        if params.wheels is not None:  # the rollers' free directions
+            free_dir = np.array([w.drive_angle + w.roller_angle for w in params.wheels])
+            self._axle = np.column_stack([np.cos(free_dir), np.sin(free_dir)])
+        self._positions = np.array([[w.x, w.y] for w in params.as_wheels()])
+        self._limits = params.wheel_speed_limits
+        self._radii = np.array([w.radius for w in params.as_wheels()])
+        self._J = params.J
+        self._maps: dict[tuple[tuple[int, ...], tuple[int, ...]], FloatArray] = {}
         self.q = np.zeros(3)
         self.last_omega_actual = np.zeros(self.n_wheels)
         self.last_slip = np.zeros(self.n_wheels)
+        self.last_contact_slip = np.zeros(self.n_wheels)
+        self.last_slip_speed = 0.0
         self.path_samples = 0
         self.last_path = np.zeros((0, 4))
 
@@ -124,16 +150,18 @@ class KinematicPlant:
         self.motors.reset()
         self.last_omega_actual = np.zeros(self.n_wheels)
         self.last_slip = np.zeros(self.n_wheels)
+        self.last_contact_slip = np.zeros(self.n_wheels)
+        self.last_slip_speed = 0.0
 
     def step(self, omega_cmd: ArrayLike, t: float) -> FloatArray:
-        cmd = np.clip(np.asarray(omega_cmd, dtype=float), -self.params.max_wheel_speed,
-                      self.params.max_wheel_speed)
+        cmd = np.clip(np.asarray(omega_cmd, dtype=float), -self._limits, self._limits)
         noise = (
             self.rng.normal(0.0, self.wheel_std, self.n_wheels) if self.wheel_std > 0 else None
         )
         rolling = self._rolling_share(cmd)
         q = self.q
         actual_sum = np.zeros(self.n_wheels)
+        slip_sum = np.zeros(self.n_wheels)
         samples = t + self.dt * np.arange(1, self.path_samples + 1) / max(self.path_samples, 1)
         path = []
         for t0, h in self._segments(t):
@@ -143,26 +171,51 @@ class KinematicPlant:
             if noise is not None:
                 # a locked or stuck wheel does not jitter: its speed is set by the fault
                 actual = actual + noise * (gamma > 0)
+            xi, actual, slip = self._resolve(actual, actual * rolling, t0)
             if self.path_samples:
-                path.append(self._sample_segment(q, actual * rolling, t0, h, samples))
-            q = np.asarray(step_exact(self.params, q, actual * rolling, h), dtype=float)
+                path.append(self._sample_segment(q, xi, t0, h, samples))
+            q = np.asarray(se2_exp(q, xi, h), dtype=float)
             actual_sum += actual * h
+            slip_sum += slip * h
         if self.path_samples:
             self.last_path = np.vstack(path)
             self.last_path[-1, 1:] = q
         self.last_omega_actual = actual if h == self.dt else actual_sum / self.dt
+        self.last_contact_slip = slip if h == self.dt else slip_sum / self.dt
+        self.last_slip_speed = float(np.linalg.norm(self.last_contact_slip))
         self.q = q
         return self.q.copy()
 
+    def _resolve(
+        self, actual: FloatArray, rolling: FloatArray, t0: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Body twist of the wheels' rolling speeds under the faults at ``t0``, the wheel speeds
+        (a free wheel turns with the ground) and each wheel's rim-speed mismatch [m/s]."""
+        locked, free = ((), ()) if self.n_wheels == 3 else fault_sets(self.faults.active(t0))
+        if not (locked or free):
+            xi = np.asarray(body_twist(self.params, rolling), dtype=float)
+        else:
+            key = (locked, free)
+            if key not in self._maps:
+                self._maps[key] = fault_twist_map(self.params, locked, free)
+            xi = self._maps[key] @ rolling
+            if free:
+                actual = actual.copy()
+                actual[[w - 1 for w in free]] = self._J[[w - 1 for w in free]] @ xi
+        slip = self._radii * (self._J @ xi - rolling)
+        if free:
+            slip[[w - 1 for w in free]] = 0.0
+        return xi, actual, slip
+
     def _sample_segment(
-        self, q: FloatArray, omega: FloatArray, t0: float, h: float, samples: FloatArray
+        self, q: FloatArray, xi: FloatArray, t0: float, h: float, samples: FloatArray
     ) -> FloatArray:
         """Poses ``[t, x, y, phi]`` at the sample times in ``(t0, t0 + h]``, on the exact
-        motion of the segment (the twist of ``omega`` held from pose ``q``)."""
+        motion of the segment (the body twist ``xi`` held from pose ``q``)."""
         ts = samples[(samples > t0 + 1e-9) & (samples <= t0 + h + 1e-9)]
         if not ts.size:
             return np.zeros((0, 4))
-        poses = np.asarray(se2_exp(q, body_twist(self.params, omega), ts - t0)).reshape(3, -1)
+        poses = np.asarray(se2_exp(q, xi, ts - t0)).reshape(3, -1)
         return np.column_stack([ts, poses.T])
 
     def _rolling_share(self, cmd: FloatArray) -> FloatArray | float:
@@ -178,11 +231,15 @@ class KinematicPlant:
         if self.slip_directional > 0:
             # contact velocities of the commanded motion: along the axle vs rolling
             vx, vy, w = (float(v) for v in body_twist(self.params, cmd))
-            th = np.asarray(self.params.wheel_angles)
-            L = self.params.body_radius
-            along = np.abs(self._axle[:, 0] * (vx - w * L * np.sin(th))
-                           + self._axle[:, 1] * (vy + w * L * np.cos(th)))  # fmt: skip
-            roll = np.abs(self.params.wheel_radius * cmd)
+            if self.params.wheels is None:
+                th = np.asarray(self.params.wheel_angles)
+                L = self.params.body_radius
+                along = np.abs(self._axle[:, 0] * (vx - w * L * np.sin(th))
+                               + self._axle[:, 1] * (vy + w * L * np.cos(th)))  # fmt: skip
+            else:  # along the rollers' free direction, perpendicular to their axis
+                px, py = self._positions[:, 0], self._positions[:, 1]
+                along = np.abs(self._axle[:, 0] * (vx - w * py) + self._axle[:, 1] * (vy + w * px))
+            roll = np.abs(self._radii * cmd)
             slip += self.slip_directional * along / np.maximum(along + roll, 1e-12)
         self.last_slip = np.minimum(slip, 1.0)
         return share * (1.0 - self.last_slip)
