@@ -24,7 +24,8 @@ METRIC_KEYS = [
 ENCOUNTER_KEYS = ["moving_obstacles", "contacts", "contacts_unavoidable", "first_contact_s",
                   "min_clearance_moving_m"]
 DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind",
-                  "kind_confidence", "decisions", "rejected_samples", "calibration"]
+                  "kind_confidence", "decisions", "rejected_samples", "calibration", "blind_s",
+                  "self_test"]
 SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks",
                "obstacles_considered_max", "obstacles_dropped_steps"]
 

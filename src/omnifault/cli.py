@@ -167,6 +167,10 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "moving_obstacles.py",
         "Moving obstacles: the campaign with and without prediction, solve time, unavoidable.",
     ),
+    "active-diagnosis": (
+        "active_diagnosis.py",
+        "Self-test in place over a fault and plant grid; blind start of a passive mission.",
+    ),
 }
 
 
@@ -354,6 +358,71 @@ def run_cmd(
         if server is not None:
             server.stop()
     _print_metrics(rows)
+
+
+def _self_test_lines(sc: Any, r: Any) -> list[str]:
+    """The self-test report on one screen."""
+    f = ", ".join(f"wheel {x.wheel} {x.kind.value}" for x in sc.faults if x.time == 0.0)
+    verdict = r.verdict if r.wheel is None else f"{r.verdict}: wheel {r.wheel} {r.kind}"
+    conf = "" if r.kind_confidence is None else f" (kind confidence {r.kind_confidence:.2f})"
+    dec = "not reached" if r.decided_s is None else f"{r.decided_s:.1f} s"
+    lines = [
+        f"omnifault selftest: {sc.name} (plant {sc.plant.type}; faults at t = 0: {f or 'none'})",
+        f"verdict            {verdict}{conf}",
+        f"decided after      {dec} (manoeuvre and rest {r.duration_s:.1f} s)",
+        f"excursion (true)   {100 * (r.true_max_displacement_m or 0.0):.1f} cm, "
+        f"{r.true_max_heading_deg or 0.0:.1f} deg",
+        f"excursion (est.)   {100 * r.max_displacement_m:.1f} cm, {r.max_heading_deg:.1f} deg",
+        "evidence [nats]    " + ", ".join(f"{k} {v:.1f}" for k, v in r.divergence.items())
+        + f" (a decision needs {r.needed:.1f})",
+    ]
+    if r.verdict == "healthy" and r.resolution_gamma is not None:
+        lines.append(f"resolution         a wheel below {r.resolution_gamma:.2f} of its command "
+                     "would have shown")  # fmt: skip
+    lines.append("probabilities      " + ", ".join(
+        f"{k} {v:.3f}" for k, v in r.probabilities.items()))  # fmt: skip
+    return lines
+
+
+@app.command("selftest")
+def selftest_cmd(
+    scenario: str = typer.Argument(..., help="Built-in scenario name or YAML path."),
+    fault: list[str] | None = typer.Option(
+        None, "--fault",
+        help="Replace the faults: WHEEL[:KIND[=VALUE]] at t = 0, or WHEEL@TIME[:KIND[=VALUE]] "
+        "(repeatable).",
+    ),
+    no_fault: bool = typer.Option(False, "--no-fault", help="Run without any fault."),
+    seed: int | None = typer.Option(None, "--seed", help="Noise seed (default: scenario's)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+) -> None:
+    """Run the probing self-test in place on the scenario's robot and print the report."""
+    import json
+
+    from omnifault.config import ScenarioError, with_overrides
+    from omnifault.sim import self_test
+
+    sc = _load(scenario)
+    specs = [f if "@" in f else "{}@0{}".format(*_split_wheel(f)) for f in fault or []]
+    try:
+        sc = with_overrides(sc, faults=specs or None, no_fault=no_fault, seed=seed)
+    except ScenarioError as err:
+        fail(str(err))
+    try:
+        report = self_test(sc)
+    except (ScenarioError, ValueError, RuntimeError) as err:
+        fail(f"{sc.name}: {err}")
+    if as_json:
+        typer.echo(json.dumps(report.to_dict(), indent=2))
+        return
+    for line in _self_test_lines(sc, report):
+        typer.echo(line)
+
+
+def _split_wheel(spec: str) -> tuple[str, str]:
+    """``"2:locked"`` -> ``("2", ":locked")``."""
+    head, sep, rest = spec.partition(":")
+    return head, sep + rest
 
 
 def _logs_module() -> Any:

@@ -39,7 +39,7 @@ from omnifault.config.files import (
     with_overrides,
 )
 from omnifault.config.plant import MismatchConfig, MujocoSettings, PlantConfig
-from omnifault.config.runtime import NavigatorSettings
+from omnifault.config.runtime import NavigatorSettings, ProbeSettings
 from omnifault.config.scenario import (
     FaultConfig,
     NoiseConfig,
@@ -57,6 +57,7 @@ __all__ = [
     "NoiseConfig",
     "ObstacleConfig",
     "PlantConfig",
+    "ProbeSettings",
     "RobotConfig",
     "Scenario",
     "ScenarioError",

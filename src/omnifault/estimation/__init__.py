@@ -3,7 +3,9 @@
 Modules: :mod:`.ekf` (one filter), :mod:`.detector` (:class:`FaultDetector`, which runs
 :mod:`.bank`, :mod:`.robust`, :mod:`.calibration`, :mod:`.probabilities`, :mod:`.decision`,
 :mod:`.recovery`, :mod:`.kind` and :mod:`.free_wheel`), :mod:`.output` (what it reports),
-:mod:`.bound` and :mod:`.history` (the information bound on the delay), :mod:`.scoring`
+:mod:`.bound` and :mod:`.history` (the information bound on the delay), :mod:`.blindness`
+(the same divergence forward over planned commands: which failures a plan would not show),
+:mod:`.scoring`
 (decisions against true faults), :mod:`.settings`; :mod:`.obstacle_tracker`
 (:class:`ObstacleTracker`: constant-velocity Kalman filters of moving obstacles and their
 forecasts over a horizon).

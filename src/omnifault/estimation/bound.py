@@ -107,25 +107,37 @@ def _prediction_differences(
     g_true: FloatArray,
     o_true: FloatArray,
     G_alt: FloatArray,
+    O_alt: FloatArray | None = None,
 ) -> FloatArray:
     """``d_k`` (M, A, 3) of the samples from ``start`` on: one exact step of the true model minus
-    one of each alternative, from the recorded pose; an interval containing the onset is healthy
-    up to it (both models start at the same onset)."""
+    one of each alternative (fault vectors ``G_alt``, ``O_alt`` (A, n); offsets 0 when None),
+    from the recorded pose; an interval containing the onset is healthy up to it (both models
+    start at the same onset)."""
     q = history.q_prev[start:].T
     w = history.omega[start:].T
+    n, M = w.shape
     lead = onset_time_s - (history.t[start:] - dt)
     split = lead > 1e-12
-    q_mid = np.where(split, step_exact(params, q, w, np.where(split, lead, 0.0)), q)
-    rest = np.where(split, dt - lead, dt)
-    q_true = np.asarray(
-        step_exact(params, q_mid, w, rest, g_true[:, None], o_true[:, None]), dtype=float
-    )
-    D = np.empty((q.shape[1], len(G_alt), 3))
-    for i, g_alt in enumerate(G_alt):
-        d = q_true - np.asarray(step_exact(params, q_mid, w, rest, g_alt[:, None]), dtype=float)
-        d[2] = wrap_angle(d[2])
-        D[:, i] = d.T
-    return D
+    if split.any():
+        q_mid = np.where(split, step_exact(params, q, w, np.where(split, lead, 0.0)), q)
+        rest: FloatArray | float = np.where(split, dt - lead, dt)
+    else:
+        q_mid, rest = q, dt
+    # the true model and every alternative in one batch of exact steps: (A + 1) * M columns
+    A = len(G_alt)
+    G = np.repeat(np.vstack([g_true[None], G_alt]), M, axis=0).T
+    O_all = np.zeros((A, n)) if O_alt is None else np.asarray(O_alt, dtype=float)
+    O = np.repeat(np.vstack([o_true[None], O_all]), M, axis=0).T
+    reps = (1, A + 1)
+    qs = np.asarray(
+        step_exact(
+            params, np.tile(q_mid, reps), np.tile(w, reps),
+            rest if isinstance(rest, float) else np.tile(rest, A + 1), G, O,
+        ), dtype=float,
+    ).reshape(3, A + 1, M)
+    d = qs[:, :1] - qs[:, 1:]
+    d[2] = wrap_angle(d[2])
+    return np.ascontiguousarray(d.transpose(2, 1, 0))
 
 
 def _recursion(
@@ -137,12 +149,14 @@ def _recursion(
     D: FloatArray,
     wheel_std: float,
     process_noise_floor: float,
+    wheel_var: FloatArray | None = None,
 ) -> FloatArray:
     """Per-sample KL divergences (K, A) [nats] of the recursion over the whole record.
 
     ``a`` (K, n) are the wheel speeds of each sample's Jacobians, ``D`` (K, A, 3) the prediction
-    differences; the compiled chunk runs :data:`CHUNK_STEPS` samples per call, the last chunk
-    padded with samples that only follow the record.
+    differences; ``wheel_var`` (K, n) the wheel-speed variances of each sample [rad^2/s^2]
+    (default ``wheel_std**2`` on every wheel); the compiled chunk runs :data:`CHUNK_STEPS`
+    samples per call, the last chunk padded with samples that only follow the record.
     """
     K, A = D.shape[0], D.shape[1]
     C = CHUNK_STEPS
@@ -150,16 +164,18 @@ def _recursion(
     inp, out = b.inp, b.out
     inp["P"][0] = history.P0.ravel(order="F")
     inp["R"][0] = np.asarray(R, dtype=float).ravel(order="F")
-    inp["qw"][0] = wheel_std**2
     inp["qfloor"][0] = process_noise_floor**2
     inp["dt"][0] = dt
-    q, w, used, d = inp["q"], inp["a"], inp["used"][:, 0], inp["D"]
+    q, w, used, d, qw = inp["q"], inp["a"], inp["used"][:, 0], inp["D"], inp["qw"]
+    qw[:] = wheel_std**2
     D2 = D.reshape(K, 3 * A)
     kl = np.empty((K, A))
     for k0 in range(0, K, C):
         m = min(C, K - k0)
         if m < C:
             q[m:], w[m:], used[m:], d[m:] = 0.0, 0.0, 0.0, 0.0
+        if wheel_var is not None:
+            qw[:m] = wheel_var[k0 : k0 + m]
         q[:m] = history.q_prev[k0 : k0 + m]
         w[:m] = a[k0 : k0 + m]
         used[:m] = history.used[k0 : k0 + m]
@@ -174,19 +190,20 @@ def _recursion(
 def _sample_function(params: RobotParams, A: int) -> ca.Function:
     """One sample of the recursion: ``(P, E, R, qw, qfloor, dt, q, a, used, D) -> (P, E, KL)``.
 
-    ``P`` (3, 3) and ``E`` (3, A) after the previous sample; ``q`` (3) the pose and ``a`` (n) the
-    wheel speeds of the Jacobians ``F``, ``G``; ``D`` (3, A) the prediction differences; ``KL``
-    (A) the divergences, 0 unless ``used``.
+    ``P`` (3, 3) and ``E`` (3, A) after the previous sample; ``qw`` (n) the wheel-speed
+    variances; ``q`` (3) the pose and ``a`` (n) the wheel speeds of the Jacobians ``F``, ``G``;
+    ``D`` (3, A) the prediction differences; ``KL`` (A) the divergences, 0 unless ``used``.
     """
     n = params.n_wheels
     kin = casadi_kinematics(params).step_jacobians
     P, E = ca.SX.sym("P", 3, 3), ca.SX.sym("E", 3, A)
     R, D = ca.SX.sym("R", 3, 3), ca.SX.sym("D", 3, A)
-    qw, qfloor, dt, used = ca.SX.sym("qw"), ca.SX.sym("qfloor"), ca.SX.sym("dt"), ca.SX.sym("used")
+    qw, qfloor = ca.SX.sym("qw", n), ca.SX.sym("qfloor")
+    dt, used = ca.SX.sym("dt"), ca.SX.sym("used")
     q, a = ca.SX.sym("q", 3), ca.SX.sym("a", n)
     eye = ca.DM.eye(3)
     _q, F, G = kin(q, a, ca.DM.ones(n), ca.DM.zeros(n), dt)
-    Pp = ca.mtimes([F, P, F.T]) + ca.mtimes(G, G.T) * qw + qfloor * eye
+    Pp = ca.mtimes([F, P, F.T]) + ca.mtimes([G, ca.diag(qw), G.T]) + qfloor * eye
     Sinv, _logdet = chol3_inv(0.5 * (Pp + Pp.T) + R)
     K = ca.mtimes(Pp, Sinv)
     e = ca.mtimes(F, E) + D
@@ -203,18 +220,18 @@ def _chunk_function(params: RobotParams, A: int, C: int) -> Compiled:
     """``C`` samples of the linearised Kalman recursion with ``A`` prediction differences.
 
     Packed inputs: ``P (9)`` pose covariance after the previous sample, ``E (3,A)`` the
-    differences ``(I - K) e`` after it, ``R (9)``, ``qw`` wheel-speed variance, ``qfloor``
-    process-noise floor variance, ``dt``; per sample ``q (3,C)`` the pose and ``a (n,C)`` the
-    wheel speeds of the Jacobians, ``used (1,C)`` the measurement was used, ``D (3A,C)`` the
-    prediction differences. Packed outputs: ``P``, ``E`` after the last sample and
+    differences ``(I - K) e`` after it, ``R (9)``, ``qfloor`` process-noise floor variance,
+    ``dt``; per sample ``qw (n,C)`` the wheel-speed variances, ``q (3,C)`` the pose and
+    ``a (n,C)`` the wheel speeds of the Jacobians, ``used (1,C)`` the measurement was used,
+    ``D (3A,C)`` the prediction differences. Packed outputs: ``P``, ``E`` after the last sample and
     ``KL (A,C)`` the per-sample divergences (0 where not used). The samples are symbolic calls
     of :func:`_sample_function`, expanded into one flat function.
     """
     n = params.n_wheels
     sample = _sample_function(params, A)
     inp = Layout.of([
-        ("P", 9, 1), ("E", 3, A), ("R", 9, 1), ("qw", 1, 1), ("qfloor", 1, 1), ("dt", 1, 1),
-        ("q", 3, C), ("a", n, C), ("used", 1, C), ("D", 3 * A, C),
+        ("P", 9, 1), ("E", 3, A), ("R", 9, 1), ("qfloor", 1, 1), ("dt", 1, 1),
+        ("qw", n, C), ("q", 3, C), ("a", n, C), ("used", 1, C), ("D", 3 * A, C),
     ])
     v = ca.SX.sym("inp", inp.size)
     s = inp.symbols(v)
@@ -223,7 +240,7 @@ def _chunk_function(params: RobotParams, A: int, C: int) -> Compiled:
     kl = []
     for c in range(C):
         P, E, kl_c = sample(
-            P, E, R, s["qw"], s["qfloor"], s["dt"], s["q"][:, c], s["a"][:, c],
+            P, E, R, s["qw"][:, c], s["qfloor"], s["dt"], s["q"][:, c], s["a"][:, c],
             s["used"][0, c], ca.reshape(s["D"][:, c], 3, A),
         )
         kl.append(kl_c)

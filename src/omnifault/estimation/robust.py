@@ -184,8 +184,9 @@ class CommandChangeNoise:
         """Decay of the lag error over ``dt`` seconds."""
         self.decay = math.exp(-dt / self.lag) if self.lag > 0 else 0.0
 
-    def reset(self) -> None:
-        self._last = np.zeros(self.n)
+    def reset(self, last: FloatArray | None = None) -> None:
+        """No command change in memory; ``last`` (n,) the command before the next one (0)."""
+        self._last = np.zeros(self.n) if last is None else np.array(last, dtype=float)
         self._d = np.zeros(self.n)
         self.var = np.full(self.n, self.base)
 
@@ -199,3 +200,16 @@ class CommandChangeNoise:
         self._d = change + self.decay * self._d
         self.var = self.base + (self.c * self._d) ** 2
         return self.var
+
+    def over(self, commands: FloatArray) -> FloatArray:
+        """Variances (N, n) of the steps commanded ``commands`` (N, n) from the present state,
+        as :meth:`step` would give them one by one, without changing the state (a forecast)."""
+        w = np.atleast_2d(commands)
+        if self.c <= 0:
+            return np.repeat(self.var[None], w.shape[0], axis=0)
+        change = np.abs(np.diff(np.vstack([self._last[None], w]), axis=0))
+        k = np.arange(w.shape[0])
+        lag = np.subtract.outer(k, k)
+        T = np.where(lag >= 0, self.decay ** np.maximum(lag, 0), 0.0)
+        d = T @ change + (self.decay ** (k + 1))[:, None] * self._d
+        return self.base + (self.c * d) ** 2

@@ -43,6 +43,7 @@ from omnifault.estimation import (
     FaultDetector,
     ObstacleTracker,
 )
+from omnifault.estimation.blindness import detector_alternatives, detector_forecast
 from omnifault.model import (
     FaultSchedule,
     Obstacle,
@@ -52,6 +53,7 @@ from omnifault.model import (
     step_exact,
 )
 from omnifault.model.validation import check_pose, measurement_or_none
+from omnifault.runtime.self_test import RobotIO, SelfTestReport, run_self_test
 
 FloatArray = NDArray[np.float64]
 
@@ -119,7 +121,8 @@ class NavigatorState:
     latency); ``covariance`` that of the detector's decided filter (None without a detector);
     ``probabilities`` follow ``hypotheses``; ``plan`` is the predicted horizon (N+1, 3),
     ``planned`` the planned commands (N, n), ``reference`` the tracked reference (N+1, 3) - each
-    None before the first solve.
+    None before the first solve. ``blind`` names the wheels whose failure the plan would not
+    show within ``settings.blind_window_s`` (:mod:`omnifault.estimation.blindness`).
     """
 
     t: float
@@ -142,6 +145,7 @@ class NavigatorState:
     obstacle_forecast: ObstacleForecast | None = None
     deadline_misses: int = 0
     watchdog_stops: int = 0
+    blind: tuple[str, ...] = ()
 
 
 @dataclass
@@ -391,6 +395,9 @@ class Navigator:
         self._sent: deque[FloatArray] = deque([self._zeros] * (d + 1), maxlen=d + 1)
         self._clock = _Clock(last_t=t, last_pose_t=t if self._have_pose else None)
         self._plan = _Plan()
+        self._blind: tuple[str, ...] = ()
+        self._blind_k = 0
+        self._blind_s = {f"wheel {j}": 0.0 for j in range(1, self.params.n_wheels + 1)}
         self._forecast: ObstacleForecast | None = None
         self._out: DetectorOutput | None = None
         self._state: NavigatorState | None = None
@@ -449,6 +456,8 @@ class Navigator:
                 u = self._limited(u + out.probe)
             status = "done" if done else self._status(gamma, offset)
         self._clock.started = True
+        if plan and not (done and not self.hold_at_goal):
+            self._watch_blindness(info)
         self._sent.append(u)
         decision = out.decision if out is not None else None
         self._state = self._make_state(t, x_hat, gamma, offset, out, info)
@@ -582,5 +591,50 @@ class Navigator:
             reference=None if info is None else info.reference, info=info,
             obstacle_forecast=self._forecast if info is not None else None,
             deadline_misses=self._plan.counts["deadline"],
-            watchdog_stops=self._plan.counts["watchdog"],
+            watchdog_stops=self._plan.counts["watchdog"], blind=self._blind,
         )  # fmt: skip
+
+    # ---------------------------------------------------------------- blindness, self-test
+    @property
+    def blind_s(self) -> dict[str, float]:
+        """Seconds of the mission so far during which each wheel's failure was out of sight:
+        the plan would not have shown it within ``settings.blind_window_s``."""
+        return {k: round(v, 6) for k, v in self._blind_s.items()}
+
+    def _watch_blindness(self, info: StepInfo | None) -> None:
+        """Which wheels the plan leaves the detector blind to (:mod:`.blindness`), forecast
+        every ``settings.blind_every`` periods from the plan's commands and poses over the
+        window (no plan: the robot stops, blind to every wheel), and their blind time."""
+        det = self._detector
+        if det is None:
+            return
+        s = self.settings
+        if info is None:
+            self._blind = tuple(f"wheel {j}" for j in detector_alternatives(det)[2])
+        elif self._blind_k % s.blind_every == 0:
+            m = max(1, math.ceil(s.blind_window_s / self.dt - 1e-9))
+            fc = detector_forecast(det, info.planned[:m], info.predicted[:m], self._sent[-1])
+            self._blind = tuple(lab for lab, b in zip(fc.labels, fc.blind(s.blind_window_s),
+                                                      strict=True) if b)  # fmt: skip
+        self._blind_k += 1
+        for lab in self._blind:
+            self._blind_s[lab] += self.dt
+
+    def self_test(self, robot: RobotIO, pose: ArrayLike) -> SelfTestReport:
+        """Run the probing self-test in place (:mod:`omnifault.runtime.self_test`) through
+        ``robot`` (sends a command for one period, returns the pose measured then) from the
+        measured ``pose``, with this navigator's detector and ``settings.probe``; the
+        navigator is then reset at the last pose for the mission (the detector starts afresh)."""
+        det = self._detector
+        if det is None:
+            raise ValueError("the self-test needs the estimator (use_estimator=True)")
+        last: list[ArrayLike | None] = [pose]
+
+        def io(u: FloatArray) -> ArrayLike | None:
+            last[0] = robot(u)
+            return last[0]
+
+        report = run_self_test(det, io, pose, self.settings.probe)
+        z = measurement_or_none(last[0])
+        self.reset(z if z is not None else pose)
+        return report

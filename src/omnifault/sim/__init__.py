@@ -5,6 +5,7 @@ from omnifault.sim.controllers import (
     CONTROLLERS,
     DONE,
     UNCONTROLLABLE,
+    BlindnessWatch,
     Controller,
     ControlStep,
     NMPCController,
@@ -14,7 +15,7 @@ from omnifault.sim.controllers import (
     make_detector,
 )
 from omnifault.sim.encounters import Contact, EncounterMonitor, escape_speed
-from omnifault.sim.loop import Simulator, as_scenario, make_plant, run_scenario
+from omnifault.sim.loop import Simulator, as_scenario, make_plant, run_scenario, self_test
 from omnifault.sim.metrics import (
     DetectionMetrics,
     EncounterMetrics,
@@ -34,6 +35,7 @@ __all__ = [
     "CONTROLLERS",
     "DONE",
     "UNCONTROLLABLE",
+    "BlindnessWatch",
     "Contact",
     "ControlStep",
     "Controller",
@@ -63,5 +65,6 @@ __all__ = [
     "make_detector",
     "make_plant",
     "run_scenario",
+    "self_test",
     "write_result",
 ]

@@ -153,6 +153,15 @@ class Controller(Protocol):
 
 
 @runtime_checkable
+class BlindnessWatch(Protocol):
+    """A controller that counts how long its plan left each wheel's failure out of sight
+    (``{"wheel 1": seconds, ...}``; :mod:`omnifault.estimation.blindness`)."""
+
+    @property
+    def blind_s(self) -> dict[str, float]: ...
+
+
+@runtime_checkable
 class ObstacleObserver(Protocol):
     """A controller that senses moving obstacles: the loop calls :meth:`observe_obstacles`
     in every control period before :meth:`Controller.step`, with the sensed centres of the
@@ -246,6 +255,12 @@ class NMPCController:
     @property
     def reference(self) -> WaypointReference:
         return self.navigator.reference
+
+    @property
+    def blind_s(self) -> dict[str, float]:
+        """Seconds during which each wheel's failure was out of sight of the plan
+        (:attr:`omnifault.runtime.Navigator.blind_s`)."""
+        return {} if self._nav is None else self._nav.blind_s
 
     # ---------------------------------------------------------------- loop
     def reset(self, mission: Mission, z0: FloatArray | None) -> None:

@@ -16,6 +16,7 @@ positions (clearance, contacts, which of them were unavoidable).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -27,12 +28,15 @@ import numpy as np
 from omnifault.config import Scenario, ScenarioError, load_scenario, scenario_from_dict
 from omnifault.control import NMPC, NMPCSettings
 from omnifault.model import FaultKind, RobotParams, clearance, fault_vectors, min_clearance
+from omnifault.runtime import SelfTestReport, run_self_test
 from omnifault.sim.controllers import (
     CONTROLLERS,
+    BlindnessWatch,
     Controller,
     NMPCController,
     ObstacleObserver,
     StepObserver,
+    make_detector,
 )
 from omnifault.sim.encounters import EncounterMonitor
 from omnifault.sim.metrics import (
@@ -222,6 +226,7 @@ class Simulator:
         monitor = EncounterMonitor(mission) if obstacle_sensor is not None else None
         if monitor is not None and isinstance(plant, PathSampling):
             plant.path_samples = PATH_SAMPLES
+        report = _self_test(sc, mission, seed) if sc.navigator.self_test else None
         plant.reset(mission.start)
         z = sensor.measure(mission.start)
         ctrl.reset(mission, z)
@@ -239,7 +244,7 @@ class Simulator:
             obs.on_end(status)
         return self._result(
             sc, mission, ctrl, seed, status, trace.truncated(k_end), q_end, time_to_goal, bound,
-            wall0, monitor,
+            wall0, monitor, report,
         )
 
     @staticmethod
@@ -289,7 +294,7 @@ class Simulator:
     def _result(
         sc: Scenario, mission: Mission, ctrl: Controller, seed: int, status: str, tr: Trace,
         q_end: np.ndarray, time_to_goal: float | None, bound: bool, wall0: float,
-        monitor: EncounterMonitor | None = None,
+        monitor: EncounterMonitor | None = None, self_test: SelfTestReport | None = None,
     ) -> SimResult:
         if monitor is None:
             clear, track = clearance_and_tracking(tr.q_true, mission)
@@ -314,7 +319,7 @@ class Simulator:
             collisions_unavoidable=unavoidable,
             faults=[FaultRecord(f.wheel, f.time, f.kind.value, f.until)
                     for f in mission.faults.faults],
-            detection=_detection(mission, ctrl, bound),
+            detection=_detection(mission, ctrl, bound, self_test),
             solver=solver_metrics(tr.solve_ms, tr.solver_status, tr.obstacles_considered,
                                   tr.obstacles_dropped),
             encounters=encounters or EncounterMetrics(),
@@ -362,11 +367,14 @@ def _moving_outcome(
     return clear, track, int(neg.sum()), min_clear, unavoidable, encounters
 
 
-def _detection(mission: Mission, ctrl: Controller, bound: bool) -> DetectionMetrics:
+def _detection(
+    mission: Mission, ctrl: Controller, bound: bool, self_test: SelfTestReport | None = None
+) -> DetectionMetrics:
     det = ctrl.detector
     faults = mission.faults.faults
+    report = None if self_test is None else self_test.to_dict()
     if det is None:
-        return DetectionMetrics(detected=None)
+        return DetectionMetrics(detected=None, self_test=report)
     bound_s = None
     if bound and faults and ctrl.scores_detection and faults[0].kind is not FaultKind.FREE:
         # a free-spinning wheel has no kinematic model to bound against
@@ -391,7 +399,45 @@ def _detection(mission: Mission, ctrl: Controller, bound: bool) -> DetectionMetr
         bound_s=bound_s, kind_confidence=out.kind_confidence,
         events=[e.to_dict() for e in det.events], rejected_samples=det.rejected_samples,
         calibration=calibration,
+        blind_s=ctrl.blind_s if isinstance(ctrl, BlindnessWatch) else None, self_test=report,
     )
+
+
+def _self_test(sc: Scenario, mission: Mission, seed: int) -> SelfTestReport:
+    """The probing self-test before departure (:mod:`omnifault.runtime.self_test`) on a plant
+    and pose sensor of their own (random streams 3 and 4 of the seed: the mission's draws are
+    those of a run without it), the scenario's faults that act at t = 0, the mission's
+    detector and ``navigator.probe``; the report has the true excursion too."""
+    plant_ss, sensor_ss = np.random.SeedSequence(seed).spawn(5)[3:]
+    plant = make_plant(sc, np.random.default_rng(plant_ss))
+    sensor = make_sensor(sc, np.random.default_rng(sensor_ss))
+    plant.reset(mission.start)
+    start = np.array(mission.start, dtype=float)
+    poses = [start]
+
+    def robot(u: np.ndarray) -> np.ndarray | None:
+        poses.append(plant.step(u, 0.0))
+        return sensor.measure(poses[-1])
+
+    z0 = sensor.measure(start)
+    report = run_self_test(make_detector(mission), robot, start if z0 is None else z0,
+                           sc.navigator.probe)  # fmt: skip
+    q = np.array(poses) - start
+    return dataclasses.replace(
+        report, true_max_displacement_m=float(np.max(np.hypot(q[:, 0], q[:, 1]))),
+        true_max_heading_deg=float(np.rad2deg(np.max(np.abs(q[:, 2])))),
+    )
+
+
+def self_test(scenario: Scenario | dict[str, Any] | str, seed: int | None = None) -> SelfTestReport:
+    """The self-test before departure of a scenario's robot, alone (what ``navigator:
+    {self_test: true}`` adds to a run, and ``omnifault selftest``): seed defaults to the
+    scenario's."""
+    sc = as_scenario(scenario)
+    seed = sc.noise.seed if seed is None else int(seed)
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    return _self_test(sc, Mission.from_scenario(sc), seed)
 
 
 _DEFAULT = Simulator()

@@ -48,7 +48,10 @@ class DetectionMetrics:
     (``{time_s, wheel, kind, event}``, event ``decided``, ``second fault``, ``kind`` or
     ``recovered``), ``rejected_samples`` the pose samples the outlier gate rejected and
     ``calibration`` the final estimate ``{wheel_scale: [...], body_scale, wheel_scale_std:
-    [...], body_scale_std}`` (true over nominal radii).
+    [...], body_scale_std}`` (true over nominal radii). ``blind_s`` ``{"wheel 1": s, ...}`` is
+    how long the plan left each wheel's failure out of sight (None: the controller does not
+    say; :mod:`omnifault.estimation.blindness`), ``self_test`` the report of the self-test
+    before departure (None when none ran; :class:`omnifault.runtime.SelfTestReport`).
     """
 
     detected: bool | None = False
@@ -62,6 +65,8 @@ class DetectionMetrics:
     decisions: list[dict[str, Any]] = field(default_factory=list)
     rejected_samples: int = 0
     calibration: dict[str, Any] | None = None
+    blind_s: dict[str, float] | None = None
+    self_test: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -249,17 +254,20 @@ def detection_metrics(
     events: Sequence[dict[str, Any]] = (),
     rejected_samples: int = 0,
     calibration: dict[str, Any] | None = None,
+    blind_s: dict[str, float] | None = None,
+    self_test: dict[str, Any] | None = None,
 ) -> DetectionMetrics:
     """Score the detector's ``decisions`` against the true ``faults`` of the run.
 
     ``applicable=False`` (the oracle) reports detection as not applicable (``None``) but still
     counts false alarms; ``kind`` is the fault model the detector ended with (and
-    ``kind_confidence`` its probability); ``events``, ``rejected_samples`` and ``calibration``
-    are the detector's record, reported as they are.
+    ``kind_confidence`` its probability); ``events``, ``rejected_samples``, ``calibration``,
+    ``blind_s`` and ``self_test`` are the record, reported as they are.
     """
     score = score_detection(decisions, faults)
     record: dict[str, Any] = dict(
-        decisions=list(events), rejected_samples=rejected_samples, calibration=calibration
+        decisions=list(events), rejected_samples=rejected_samples, calibration=calibration,
+        blind_s=blind_s, self_test=self_test,
     )
     if not applicable and faults:
         return DetectionMetrics(detected=None, false_alarms=score.false_alarms, **record)

@@ -1,0 +1,281 @@
+"""Active diagnosis: the self-test in place over a fault and plant grid, and a blind start.
+
+Usage::
+
+    python benchmarks/active_diagnosis.py [--quick] [--seeds 20] [--profiles default,fast]
+        [--mujoco-seeds 0] [--blind-seeds 10] [--repeats 5] [--skip-cost]
+        [--out benchmarks/results/active_diagnosis.json]
+
+Every self-test is :func:`omnifault.sim.self_test` (the self-test that ``navigator:
+{self_test: true}`` runs before departure) on the scenario ``healthy`` with the fault and the
+plant of the cell:
+
+* faults (at t = 0): none, and each wheel locked, stuck at 1 rad/s, partial at gamma = 0.5;
+* plants: ``nominal`` (the kinematic plant with the scenario's noise), ``calibration``
+  (every wheel radius and the body radius off by a random -5..5 % per seed), ``lag`` (motor
+  lag drawn in 80..150 ms per seed), and ``mujoco`` (the physics plant) with
+  ``--mujoco-seeds`` > 0;
+* profiles: ``default`` (the default probe: 3 s, three periods per leg, the detector as it
+  is, with its allowance for 150 ms of motor lag) and ``fast`` (1 s, one period per leg, the
+  detector without that allowance: ``estimator.command_change_noise: 0``).
+
+Per profile and cell: decided correctly (healthy for no fault, the right wheel for a fault;
+the kind separately), the time to the verdict (median / p95 / max of the runs that reached
+one), and the largest true displacement and heading change.
+
+The blind start (passive, no self-test): wheel 1 locked at t = 0 on a mission whose first leg
+runs along the body x axis, which wheel 1 (at 0 deg, driving along y) does not turn: the
+detection delay and the time the blindness measure counted wheel 1 blind before the
+decision, against the self-test's verdict before departure on the same robot. Last, what
+the blindness watch costs per control step (:func:`blindness_cost`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from output import load_average, write_report  # noqa: E402
+
+from omnifault.config import load_scenario, scenario_from_dict  # noqa: E402
+from omnifault.estimation import FaultDetector  # noqa: E402
+from omnifault.estimation.blindness import detector_forecast, rollout  # noqa: E402
+from omnifault.model import RobotParams  # noqa: E402
+from omnifault.sim import Simulator, self_test  # noqa: E402
+
+KINDS = ("locked", "stuck", "partial")
+STUCK_SPEED = 1.0
+PARTIAL_GAMMA = 0.5
+PLANTS = ("nominal", "calibration", "lag", "mujoco")
+PROFILES: dict[str, dict[str, Any]] = {
+    "default": {"probe": {}, "estimator": {}},
+    "fast": {"probe": {"duration_s": 1.0, "hold_steps": 1},
+             "estimator": {"command_change_noise": 0.0}},
+}
+#: The blind start: first leg along the body x axis (wheel 1 does not turn), then along y.
+BLIND_WAYPOINTS = [[3.0, 0.0], [3.0, 2.0]]
+
+
+def fault_cases(n: int = 3) -> list[tuple[str, list[dict[str, Any]]]]:
+    """``(label, faults)``: healthy, then every wheel in every kind, at t = 0."""
+    out: list[tuple[str, list[dict[str, Any]]]] = [("healthy", [])]
+    for kind in KINDS:
+        for j in range(1, n + 1):
+            f: dict[str, Any] = {"wheel": j, "time": 0.0, "kind": kind}
+            if kind == "stuck":
+                f["value"] = STUCK_SPEED
+            if kind == "partial":
+                f["gamma"] = PARTIAL_GAMMA
+            out.append((f"wheel {j} {kind}", [f]))
+    return out
+
+
+def plant_for(cell: str, rng: np.random.Generator) -> dict[str, Any]:
+    """The ``plant`` block of a cell, drawn for one seed."""
+    if cell == "nominal":
+        return {"type": "kinematic"}
+    if cell == "calibration":
+        return {"type": "kinematic", "mismatch": {
+            "wheel_radius_pct": [round(float(x), 2) for x in rng.uniform(-5, 5, 3)],
+            "body_radius_pct": round(float(rng.uniform(-5, 5)), 2)}}
+    if cell == "lag":
+        return {"type": "kinematic", "motor_tau": round(float(rng.uniform(0.08, 0.15)), 3)}
+    if cell == "mujoco":
+        return {"type": "mujoco"}
+    raise ValueError(f"plant cell must be one of {', '.join(PLANTS)}, got {cell!r}")
+
+
+def scenario(faults: list[dict[str, Any]], plant: dict[str, Any], profile: str, seed: int) -> Any:
+    d = load_scenario("healthy").model_dump(mode="json")
+    p = PROFILES[profile]
+    d["faults"] = faults
+    d["plant"] = plant
+    d["noise"]["seed"] = seed
+    d["navigator"]["probe"].update(p["probe"])
+    d["estimator"].update(p["estimator"])
+    return scenario_from_dict(d)
+
+
+def correct(label: str, r: Any) -> tuple[bool, bool]:
+    """``(decided correctly, kind right)`` of one report against its case."""
+    if label == "healthy":
+        return r.verdict == "healthy", r.verdict == "healthy"
+    wheel, kind = int(label.split()[1]), label.split()[2]
+    right = r.verdict == "fault" and r.wheel == wheel
+    return right, right and r.kind == kind
+
+
+def cell_stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rates, times to the verdict and largest excursions of one cell's runs."""
+    t = np.array([r["decided_s"] for r in rows if r["decided_s"] is not None])
+    return {
+        "runs": len(rows),
+        "correct": float(np.mean([r["correct"] for r in rows])),
+        "kind_right": float(np.mean([r["kind_right"] for r in rows])),
+        "verdicts": {v: sum(r["verdict"] == v for r in rows)
+                     for v in sorted({r["verdict"] for r in rows})},  # fmt: skip
+        "decided_median_s": float(np.median(t)) if t.size else None,
+        "decided_p95_s": float(np.percentile(t, 95)) if t.size else None,
+        "decided_max_s": float(t.max()) if t.size else None,
+        "displacement_max_m": max(r["displacement_m"] for r in rows),
+        "heading_max_deg": max(r["heading_deg"] for r in rows),
+    }
+
+
+def run_grid(profile: str, plants: list[str], seeds: int) -> dict[str, Any]:
+    """Every fault case on every plant cell, ``seeds`` seeds each."""
+    out: dict[str, Any] = {}
+    for cell in plants:
+        for label, faults in fault_cases():
+            rows = []
+            for seed in range(seeds):
+                rng = np.random.default_rng([seed, PLANTS.index(cell)])
+                r = self_test(scenario(faults, plant_for(cell, rng), profile, seed))
+                ok, kind_ok = correct(label, r)
+                rows.append({
+                    "seed": seed, "verdict": r.verdict, "wheel": r.wheel, "kind": r.kind,
+                    "decided_s": r.decided_s, "correct": ok, "kind_right": kind_ok,
+                    "displacement_m": r.true_max_displacement_m,
+                    "heading_deg": r.true_max_heading_deg,
+                })
+            out[f"{cell}/{label}"] = cell_stats(rows) | {"rows": rows}
+    return out
+
+
+def blind_start(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
+    """Wheel 1 locked at t = 0, first leg along body x: the passive detection delay and the
+    time wheel 1 was counted blind, and the self-test's verdict on the same robot."""
+    sim = sim or Simulator()
+    rows = []
+    for seed in range(seeds):
+        d = load_scenario("healthy").model_dump(mode="json")
+        d.update(waypoints=BLIND_WAYPOINTS, start=[0.0, 0.0, 0.0], duration=40.0)
+        d["faults"] = [{"wheel": 1, "time": 0.0, "kind": "locked"}]
+        d["navigator"]["self_test"] = True
+        res = sim.run(scenario_from_dict(d), seed=seed)
+        det = res.metrics.detection
+        st = det.self_test or {}
+        rows.append({
+            "seed": seed, "status": res.metrics.status, "detected_wheel": det.wheel,
+            "delay_s": det.delay_s, "blind_s": (det.blind_s or {}).get("wheel 1"),
+            "self_test": [st.get("verdict"), st.get("wheel"), st.get("kind")],
+            "self_test_decided_s": st.get("decided_s"),
+        })
+    delays = np.array([r["delay_s"] for r in rows if r["delay_s"] is not None])
+    blind = np.array([r["blind_s"] for r in rows if r["blind_s"] is not None])
+    return {
+        "runs": seeds,
+        "detected_right": sum(r["detected_wheel"] == 1 for r in rows),
+        "delay_median_s": float(np.median(delays)) if delays.size else None,
+        "delay_max_s": float(delays.max()) if delays.size else None,
+        "blind_median_s": float(np.median(blind)) if blind.size else None,
+        "self_test_right": sum(r["self_test"][:2] == ["fault", 1] for r in rows),
+        "rows": rows,
+    }
+
+
+def blindness_cost(repeats: int, sim: Simulator | None = None) -> dict[str, Any]:
+    """What the blindness watch costs: one forecast (a 20-step plan, three wheels) timed
+    alone, and the 60 s ``paper`` mission's wall time per step with the forecast every step,
+    every 5 (the default) and every 1000 (about never), medians of ``repeats`` runs."""
+    sim = sim or Simulator()
+    det = FaultDetector(RobotParams(), 0.1)
+    det.reset(np.zeros(3))
+    k = np.arange(20)[:, None]
+    W = np.hstack([3 * np.sin(0.3 * k), 2 * np.cos(0.2 * k), np.ones((20, 1))])
+    poses = rollout(det.params, np.zeros(3), W, 0.1)
+    for _ in range(20):
+        detector_forecast(det, W, poses, W[0])
+    t0 = time.perf_counter()
+    for _ in range(200):
+        detector_forecast(det, W, poses, W[0])
+    forecast_us = (time.perf_counter() - t0) / 200 * 1e6
+    base = load_scenario("paper").model_dump(mode="json")
+    sim.run("paper")  # compile and warm up
+    per_step: dict[str, float] = {}
+    for every in (1, 5, 1000):
+        d = json.loads(json.dumps(base))
+        d["navigator"]["blind_every"] = every
+        sc = scenario_from_dict(d)
+        walls = []
+        for _ in range(repeats):
+            m = sim.run(sc).metrics
+            walls.append(m.wall_time_s / max(m.solver.steps, 1))
+        per_step[str(every)] = float(np.median(walls) * 1e3)
+    return {"forecast_us": forecast_us, "step_ms": per_step,
+            "added_us_per_step_default": (per_step["5"] - per_step["1000"]) * 1e3,
+            "added_us_per_step_every": (per_step["1"] - per_step["1000"]) * 1e3}
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return "-" if x is None else f"{x:.{digits}f}"
+
+
+def print_grid(profile: str, grid: dict[str, Any]) -> None:
+    print(f"\nself-test, profile {profile}")
+    print(f"{'cell':34s} {'runs':>4s} {'correct':>7s} {'kind':>5s} {'t med':>6s} {'p95':>5s} "
+          f"{'max':>5s} {'disp cm':>7s} {'head deg':>8s}")  # fmt: skip
+    for name, s in grid.items():
+        print(f"{name:34s} {s['runs']:4d} {s['correct']:7.2f} {s['kind_right']:5.2f} "
+              f"{_fmt(s['decided_median_s'], 1):>6s} {_fmt(s['decided_p95_s'], 1):>5s} "
+              f"{_fmt(s['decided_max_s'], 1):>5s} {100 * s['displacement_max_m']:7.1f} "
+              f"{s['heading_max_deg']:8.1f}")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 seeds, nominal and lag, 2 blind")
+    ap.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
+    ap.add_argument("--profiles", default="default,fast", help="default, fast (comma list)")
+    ap.add_argument("--mujoco-seeds", type=int, default=0, help="seeds of the MuJoCo cells")
+    ap.add_argument("--blind-seeds", type=int, default=10, help="seeds of the blind start")
+    ap.add_argument("--repeats", type=int, default=5, help="missions per blindness cost")
+    ap.add_argument("--skip-cost", action="store_true", help="do not time the blindness watch")
+    ap.add_argument("--out", default="benchmarks/results/active_diagnosis.json")
+    a = ap.parse_args(argv)
+    profiles = [p for p in a.profiles.split(",") if p]
+    for p in profiles:
+        if p not in PROFILES:
+            ap.error(f"--profiles: {p!r} is not one of {', '.join(PROFILES)}")
+    seeds = 3 if a.quick else a.seeds
+    plants = ["nominal", "lag"] if a.quick else ["nominal", "calibration", "lag"]
+    t0 = time.perf_counter()
+    report: dict[str, Any] = {"load_average_start": load_average(), "seeds": seeds,
+                              "profiles": {}}  # fmt: skip
+    for p in profiles:
+        grid = run_grid(p, plants, seeds)
+        if a.mujoco_seeds > 0 and not a.quick:
+            grid |= run_grid(p, ["mujoco"], a.mujoco_seeds)
+        report["profiles"][p] = grid
+        print_grid(p, grid)
+    blind = blind_start(2 if a.quick else a.blind_seeds)
+    report["blind_start"] = blind
+    print(f"\nblind start (wheel 1 locked at t = 0, first leg along body x), {blind['runs']} runs: "
+          f"isolated {blind['detected_right']}, delay median {_fmt(blind['delay_median_s'])} s "
+          f"(max {_fmt(blind['delay_max_s'])}), wheel 1 blind {_fmt(blind['blind_median_s'])} s "
+          f"(median); self-test before departure right {blind['self_test_right']}")  # fmt: skip
+    if not a.skip_cost:
+        cost = blindness_cost(1 if a.quick else a.repeats)
+        report["blindness_cost"] = cost
+        print(f"blindness forecast {cost['forecast_us']:.0f} us per call; paper mission "
+              f"{cost['step_ms']['1000']:.3f} ms per step without, "
+              f"+{cost['added_us_per_step_default']:.0f} us every 5 steps (default), "
+              f"+{cost['added_us_per_step_every']:.0f} us every step")  # fmt: skip
+    report["wall_s"] = time.perf_counter() - t0
+    report["load_average_end"] = load_average()
+    print(f"wall {report['wall_s']:.0f} s, load average {report['load_average_end']}")
+    if not a.quick or a.out != ap.get_default("out"):
+        write_report(report, a.out)
+    return report
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""The active-diagnosis benchmark (``benchmarks/active_diagnosis.py``) in its quick mode: what
+it computes, not how fast."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from omnifault.cli import BENCHMARKS
+
+
+def test_quick_mode_scores_the_self_test_and_the_blind_start(
+    benchmark_module, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ad = benchmark_module("active_diagnosis")
+    out = tmp_path / "ad.json"
+    r = ad.main(["--quick", "--profiles", "default", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert "self-test, profile default" in text and "blind start" in text
+    assert json.loads(out.read_text())["seeds"] == 3
+    grid = r["profiles"]["default"]
+    assert set(grid) == {f"{c}/{label}" for c in ("nominal", "lag")
+                         for label, _ in ad.fault_cases()}  # fmt: skip
+    for s in grid.values():
+        rows = s["rows"]
+        assert s["runs"] == len(rows) == 3
+        assert s["correct"] == pytest.approx(sum(x["correct"] for x in rows) / 3)
+        assert sum(s["verdicts"].values()) == 3
+        assert s["displacement_max_m"] == max(x["displacement_m"] for x in rows)
+    # the healthy robot is healthy and a locked wheel is found, on and off the model
+    for cell in ("nominal", "lag"):
+        assert grid[f"{cell}/healthy"]["correct"] == 1.0
+        for j in (1, 2, 3):
+            assert grid[f"{cell}/wheel {j} locked"]["correct"] == 1.0
+            assert grid[f"{cell}/wheel {j} locked"]["displacement_max_m"] <= 0.03
+    assert ad.correct("wheel 2 stuck", type("R", (), {"verdict": "fault", "wheel": 2,
+                                                      "kind": "partial"})()) == (True, False)
+    b = r["blind_start"]
+    assert b["runs"] == 2 and b["detected_right"] == 2 and b["self_test_right"] == 2
+    # blind along the first leg: the passive delay is at least the blind time counted
+    assert b["blind_median_s"] >= 5.0 and b["delay_median_s"] >= b["blind_median_s"]
+    cost = r["blindness_cost"]
+    assert cost["forecast_us"] > 0 and set(cost["step_ms"]) == {"1", "5", "1000"}
+
+
+def test_registered_with_the_bench_launcher() -> None:
+    assert BENCHMARKS["active-diagnosis"][0] == "active_diagnosis.py"
