@@ -89,12 +89,14 @@ class Client:
         if msg["op"] == "serverInfo":
             self.server_info = msg
         elif msg["op"] == "advertise":
-            subs = []
             for ch in msg["channels"]:
                 self.channels[ch["id"]] = ch  # subscription id = channel id
-                subs.append({"id": ch["id"], "channelId": ch["id"]})
-            ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
-            if len(self.channels) >= len(TOPICS):
+            # subscribe once every topic is advertised, as a viewer does: a subscription sent
+            # within microseconds of a channel's advertisement can reach the server before it
+            # has registered the channel ("subscribe to unknown channel"), and is dropped
+            if len(self.channels) >= len(TOPICS) and not self.subscribed.is_set():
+                subs = [{"id": i, "channelId": i} for i in self.channels]
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
                 self.subscribed.set()
 
 
@@ -154,10 +156,9 @@ def test_cli_live_serves_the_topics_on_loopback(tmp_path: Path) -> None:
     port = _free_port()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
     exe = str(Path(sys.executable).parent / "omnifault")
-    # real time (8 s of run): on a loaded machine the client keeps up and sees the whole run
     proc = subprocess.Popen(
         [exe, "run", str(_scenario_file(tmp_path, 8.0)), "--live", "--port", str(port),
-         "--speed", "1", "--no-plots"],
+         "--speed", "4", "--no-plots"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )  # fmt: skip
     try:
