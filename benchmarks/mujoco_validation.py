@@ -9,6 +9,9 @@ commands and compares what the base does with :func:`omnifault.model.body_twist`
   (what the contacts lose);
 * **error** -- steady-state body twist against the kinematics of the *commanded* speeds (slip plus
   the velocity servos' droop under load);
+* **speed and direction error** -- the steady twist's norm against the commanded one [%] and
+  the angle between them [deg];
+* **time constant** -- first time the twist reaches ``1 - 1/e`` of its steady value (along it);
 * **settling time** -- first time after which the body twist stays within ``band`` of its steady
   value, and its overshoot.
 
@@ -27,8 +30,11 @@ through the simulator (``benchmarks/mujoco_missions.py``).
 Usage::
 
     python benchmarks/mujoco_validation.py [--out benchmarks/results/mujoco_validation.json]
-        [--timestep 0.0025] [--noslip 0] [--cone elliptic] [--duration 2.0] [--no-timing]
-        [--compare]
+        [--preset omni3] [--timestep 0.0025] [--noslip 0] [--cone elliptic] [--duration 2.0]
+        [--no-timing] [--compare]
+
+``--preset`` picks the robot (:meth:`RobotParams.preset`: omni3, omni4-plus, omni4-x,
+mecanum4).
 
 ``--compare`` also runs a few alternative settings (finer/coarser physics step, no-slip solver,
 pyramidal cone) and prints one summary line for each. Bad settings end with a message naming
@@ -52,11 +58,13 @@ import pydantic
 from numpy.typing import NDArray
 
 from omnifault.model import (
+    PRESETS,
     Fault,
     FaultKind,
     FaultSchedule,
     RobotParams,
     body_twist,
+    fault_twist_map,
     inverse_kinematics,
 )
 from omnifault.sim import KinematicPlant
@@ -126,6 +134,26 @@ def _run_constant(
     return {"t": np.asarray(t, dtype=np.float64), "xi": xi, "omega": w, "q": q}
 
 
+def _time_constant(t: FloatArray, xi: FloatArray, ss: FloatArray, wts: FloatArray) -> float:
+    """First time [s] the twist's component along its steady value reaches ``1 - 1/e`` of it
+    (linear interpolation between samples, from rest at ``t = 0``)."""
+    scale = max(float(np.linalg.norm(wts * ss)), 1e-12)
+    proj = np.concatenate([[0.0], (wts * xi) @ (wts * ss) / scale**2])
+    tt = np.concatenate([[0.0], t])
+    level = 1.0 - math.exp(-1.0)
+    k = int(np.argmax(proj >= level))
+    if proj[k] < level:
+        return float("nan")
+    return float(tt[k - 1] + (level - proj[k - 1]) / (proj[k] - proj[k - 1]) * (tt[k] - tt[k - 1]))
+
+
+def _direction_deg(a: FloatArray, ref: FloatArray, w: FloatArray) -> float:
+    """Angle [deg] between two twists in rim-speed units ``[vx, vy, L w]``."""
+    u, v = w * a, w * ref
+    c = float(u @ v) / max(float(np.linalg.norm(u) * np.linalg.norm(v)), 1e-300)
+    return math.degrees(math.acos(min(1.0, max(-1.0, c))))
+
+
 def _settling(t: FloatArray, xi: FloatArray, ss: FloatArray, wts: FloatArray,
               band: float) -> tuple[float, float]:
     """Settling time [s] into ``band`` (fraction) of the steady twist and overshoot [%]."""
@@ -137,6 +165,14 @@ def _settling(t: FloatArray, xi: FloatArray, ss: FloatArray, wts: FloatArray,
     unit = wts * ss / scale
     proj = (wts * xi) @ unit / scale
     return settle, max(0.0, 100.0 * (float(proj.max()) - 1.0))
+
+
+def _within_limits(params: RobotParams, omega: FloatArray) -> FloatArray:
+    """``omega`` scaled down to 90 % of the wheel speed limit if it needs more."""
+    peak = float(np.max(np.abs(omega)))
+    if peak > 0.9 * params.max_wheel_speed:
+        return omega * (0.9 * params.max_wheel_speed / peak)
+    return omega
 
 
 def steady_state_row(
@@ -167,6 +203,10 @@ def steady_state_row(
         "twist_ss": xi_ss.tolist(),
         "slip_pct": _rel_pct(xi_ss, xi_joint, wts),
         "error_pct": _rel_pct(xi_ss, xi_cmd, wts),
+        "speed_error_pct": 100.0 * (float(np.linalg.norm(wts * xi_ss))
+                                    / max(float(np.linalg.norm(wts * xi_cmd)), 1e-12) - 1.0),
+        "direction_error_deg": _direction_deg(xi_ss, xi_cmd, wts),
+        "time_constant_s": _time_constant(run["t"], run["xi"], xi_ss, wts),
         "wheel_droop_pct": 100.0 * float(np.linalg.norm(om_ss - omega))
         / max(float(np.linalg.norm(omega)), 1e-12),
         "max_rim_slip_mps": float(np.max(np.abs(rim))),
@@ -188,9 +228,13 @@ def fault_rows(
 ) -> list[dict[str, Any]]:
     """Each fault kind on the last wheel from t = 0 under the constant command ``omega``.
 
-    Every row compares the steady body twist with the kinematic model of the fault
-    (``free`` against the locked model, which is what the controller and detector assume) and
-    records the failed wheel's joint speed and rim speed ``(S_b xi)_j`` [m/s].
+    Every row compares the steady body twist with the kinematic model of the fault and records
+    the failed wheel's joint speed and rim speed ``(S_b xi)_j`` [m/s]. On three wheels the
+    models are the ``gamma`` / ``offset`` kinematics, ``free`` against the locked model (what the
+    controller and detector assume). On more wheels a locked or free wheel is a constraint
+    (:func:`omnifault.model.fault_twist_map`: the locked wheel's rolling constraint holds, the
+    working wheels' mismatch is least; a free wheel constrains nothing) and ``free`` is
+    compared with the free model; partial and stuck wheels still drive (least squares).
     """
     n = params.n_wheels
     j = n  # 1-based failed wheel
@@ -219,17 +263,25 @@ def fault_rows(
         xi_ss = run["xi"][tail].mean(axis=0)
         om_ss = run["omega"][tail].mean(axis=0)
         xi_model = np.asarray(body_twist(params, omega, gamma, offset), dtype=float)
+        if n > 3 and kind in ("locked", "free"):
+            m = (fault_twist_map(params, locked=(j,)) if kind == "locked"
+                 else fault_twist_map(params, free=(j,)))
+            xi_model = m @ omega
         rim = params.S_body @ xi_ss
         finals[kind] = run["q"][-1]
+        wheel_model = float(gamma[j - 1] * omega[j - 1] + offset[j - 1])
+        if n > 3 and kind == "free":
+            wheel_model = float(params.J[j - 1] @ xi_model)
         rows.append({
             "fault": kind,
             "wheel": j,
-            "model": "locked" if kind == "free" else kind,
+            "model": "locked" if kind == "free" and n == 3 else kind,
             "twist_ss": xi_ss.tolist(),
             "twist_model": xi_model.tolist(),
             "model_error_pct": _rel_pct(xi_ss, xi_model, wts),
             "wheel_speed_radps": float(om_ss[j - 1]),
-            "wheel_speed_model_radps": float(gamma[j - 1] * omega[j - 1] + offset[j - 1]),
+            "wheel_speed_model_radps": wheel_model,
+            "healthy_error_pct": _rel_pct(xi_ss, np.asarray(body_twist(params, omega)), wts),
             "rim_speed_mps": float(rim[j - 1]),
             "final_pose": run["q"][-1].tolist(),
         })
@@ -267,6 +319,9 @@ def time_plants(
             plant.step(cmds[k], float(t[k]))
         out[f"{name}_step_ms"] = 1e3 * (time.perf_counter() - t0) / steps
     out["mission_plant_s"] = out["mujoco_step_ms"] * 600 / 1e3
+    # wall-clock seconds per simulated second of each plant
+    out["mujoco_wall_per_sim_s"] = out["mujoco_step_ms"] / 1e3 / dt
+    out["kinematic_wall_per_sim_s"] = out["kinematic_step_ms"] / 1e3 / dt
     out["dt"] = dt
     out["steps"] = steps
     return out
@@ -313,24 +368,39 @@ def validate_mujoco(
         raise ValueError(f"sample_dt must be in (0, 0.1] s, got {sample_dt}")
     rows = []
     for name, xi in twists:
-        omega = twist_command(params, xi)
-        peak = float(np.max(np.abs(omega)))
-        if peak > 0.9 * params.max_wheel_speed:
-            omega = omega * (0.9 * params.max_wheel_speed / peak)
+        omega = _within_limits(params, twist_command(params, xi))
         rows.append(steady_state_row(params, name, omega, settings, duration, sample_dt))
-    mixed = twist_command(params, (-0.2, 0.3, -1.5))
+    mixed = _within_limits(params, twist_command(params, (-0.2, 0.3, -1.5)))
     frows = fault_rows(params, settings, mixed, duration, sample_dt)
     by = {r["fault"]: r for r in frows}
     rim_scale = float(np.max(np.abs(params.S_body @ np.asarray(by["healthy"]["twist_ss"]))))
-    checks = {
-        "locked_rim_speed_small": abs(by["locked"]["rim_speed_mps"])
-        < FAULT_TOLERANCE_PCT / 100.0 * rim_scale,
-        "locked_matches_model": by["locked"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
-        "free_wheel_turns": abs(by["free"]["wheel_speed_radps"]) > 0.5,
-        "free_differs_from_locked": by["free"]["model_error_pct"] > 2 * FAULT_TOLERANCE_PCT,
-        "partial_matches_model": by["partial"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
-        "stuck_matches_model": by["stuck"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
-    }
+    free_vs_locked = _rel_pct(np.asarray(by["free"]["twist_ss"]),
+                              np.asarray(by["locked"]["twist_model"]), _weights(params))
+    if params.n_wheels == 3:
+        checks = {
+            "locked_rim_speed_small": abs(by["locked"]["rim_speed_mps"])
+            < FAULT_TOLERANCE_PCT / 100.0 * rim_scale,
+            "locked_matches_model": by["locked"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
+            "free_wheel_turns": abs(by["free"]["wheel_speed_radps"]) > 0.5,
+            "free_differs_from_locked": free_vs_locked > 2 * FAULT_TOLERANCE_PCT,
+            "partial_matches_model": by["partial"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
+            "stuck_matches_model": by["stuck"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
+        }
+    else:
+        # over-actuated: the wheels that still drive push against the failed one (their soft
+        # servos and the locked wheel's friction share the mismatch), so the base goes part of
+        # the way from the healthy motion to the fault's model
+        checks = {
+            "locked_contact_slowed": abs(by["locked"]["rim_speed_mps"])
+            < 0.5 * abs(by["healthy"]["rim_speed_mps"]),
+            "free_wheel_turns": abs(by["free"]["wheel_speed_radps"]) > 0.5,
+            "free_matches_model": by["free"]["model_error_pct"] < FAULT_TOLERANCE_PCT,
+            "free_differs_from_locked": free_vs_locked > 2 * FAULT_TOLERANCE_PCT,
+        }
+        checks |= {
+            f"{k}_towards_model": by[k]["model_error_pct"] < by[k]["healthy_error_pct"]
+            for k in ("locked", "partial", "stuck")
+        }
     summary = {
         "max_slip_pct": max(r["slip_pct"] for r in rows),
         "max_error_pct": max(r["error_pct"] for r in rows),
@@ -348,6 +418,8 @@ def validate_mujoco(
             "body_radius": params.body_radius,
             "wheel_angles_deg": list(params.wheel_angles_deg),
             "max_wheel_speed": params.max_wheel_speed,
+            "wheels": [[w.x, w.y, math.degrees(w.drive_angle), math.degrees(w.roller_angle),
+                        w.radius] for w in params.as_wheels()],
         },
         "settings": settings.model_dump(mode="json"),
         "duration_s": duration,
@@ -365,20 +437,24 @@ def validate_mujoco(
 def format_validation(result: dict[str, Any]) -> str:
     """Plain-text tables of a :func:`validate_mujoco` result."""
     lines = ["steady state (healthy, from rest)",
-             f"{'command':<26}{'slip %':>8}{'error %':>9}{'droop %':>9}{'rim slip mm/s':>15}"
-             f"{'settle s':>10}{'overshoot %':>13}"]
+             f"{'command':<26}{'slip %':>8}{'error %':>9}{'speed %':>9}{'dir deg':>9}"
+             f"{'droop %':>9}{'rim slip mm/s':>15}{'tau s':>7}{'settle s':>10}"
+             f"{'overshoot %':>13}"]
     for r in result["steady_state"]:
         lines.append(
             f"{r['name']:<26}{r['slip_pct']:>8.2f}{r['error_pct']:>9.2f}"
+            f"{r['speed_error_pct']:>9.2f}{r['direction_error_deg']:>9.2f}"
             f"{r['wheel_droop_pct']:>9.2f}{1e3 * r['max_rim_slip_mps']:>15.2f}"
-            f"{r['settling_time_s']:>10.2f}{r['overshoot_pct']:>13.1f}"
+            f"{r['time_constant_s']:>7.3f}{r['settling_time_s']:>10.2f}"
+            f"{r['overshoot_pct']:>13.1f}"
         )
     lines += ["", f"faults on wheel {result['faults'][0]['wheel']} (command 'mixed')",
-              f"{'fault':<9}{'vs model':>10}{'error %':>9}{'wheel rad/s':>13}{'model rad/s':>13}"
-              f"{'rim m/s':>9}{'from locked m':>15}"]
+              f"{'fault':<9}{'vs model':>10}{'error %':>9}{'vs healthy %':>14}{'wheel rad/s':>13}"
+              f"{'model rad/s':>13}{'rim m/s':>9}{'from locked m':>15}"]
     for r in result["faults"]:
         lines.append(
             f"{r['fault']:<9}{r['model']:>10}{r['model_error_pct']:>9.2f}"
+            f"{r['healthy_error_pct']:>14.2f}"
             f"{r['wheel_speed_radps']:>13.3f}{r['wheel_speed_model_radps']:>13.3f}"
             f"{r['rim_speed_mps']:>9.4f}{r['distance_from_locked_m']:>15.3f}"
         )
@@ -393,7 +469,9 @@ def format_validation(result: dict[str, Any]) -> str:
         tm = result["timing"]
         lines.append(
             f"plant step at dt={tm['dt']} s: MuJoCo {tm['mujoco_step_ms']:.3f} ms, kinematic "
-            f"{tm['kinematic_step_ms']:.4f} ms ({tm['steps']} steps)"
+            f"{tm['kinematic_step_ms']:.4f} ms ({tm['steps']} steps); wall time per simulated "
+            f"second: MuJoCo {tm['mujoco_wall_per_sim_s']:.4f} s, kinematic "
+            f"{tm['kinematic_wall_per_sim_s']:.5f} s"
         )
     return "\n".join(lines)
 
@@ -416,7 +494,7 @@ VARIANTS: tuple[tuple[str, dict[str, Any]], ...] = (
 
 
 def compare_variants(result: dict[str, Any], settings: MujocoSettings, duration: float,
-                     timing: bool) -> list[dict[str, Any]]:
+                     timing: bool, params: RobotParams | None = None) -> list[dict[str, Any]]:
     """Summary of the default and of each of :data:`VARIANTS`; prints one line each."""
     rows = []
     print("\nvariants (worst over the commands; fault checks)")
@@ -424,7 +502,7 @@ def compare_variants(result: dict[str, Any], settings: MujocoSettings, duration:
           f"{'step ms':>9}")
     for name, kw in (("default", {}),) + VARIANTS:
         r = result if not kw else validate_mujoco(
-            settings=MujocoSettings(**{**settings.model_dump(), **kw}), duration=duration,
+            params, settings=MujocoSettings(**{**settings.model_dump(), **kw}), duration=duration,
             timing=timing,
         )
         s = r["summary"]
@@ -445,6 +523,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="benchmarks/results/mujoco_validation.json",
                     help="JSON output file")
+    ap.add_argument("--preset", default="omni3", help=f"robot: {' | '.join(PRESETS)}")
     ap.add_argument("--timestep", type=float, default=None, help="physics step [s]")
     ap.add_argument("--noslip", type=int, default=None, help="no-slip solver iterations")
     ap.add_argument("--cone", default=None, help="friction cone: elliptic | pyramidal")
@@ -463,14 +542,19 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"{'.'.join(str(x) for x in e['loc'])}: {e['msg']} (got {e.get('input')!r})")
     t0 = time.perf_counter()
     try:
-        result = validate_mujoco(settings=settings, duration=args.duration, timing=args.timing)
+        params = RobotParams.preset(args.preset)
+        result = validate_mujoco(params, settings=settings, duration=args.duration,
+                                 timing=args.timing)
     except ValueError as exc:
         return fail(str(exc))
+    result["preset"] = args.preset
     result["wall_time_s"] = time.perf_counter() - t0
+    print(f"robot {args.preset}, {params.n_wheels} wheels")
     print(format_validation(result))
     print(f"validation wall time {result['wall_time_s']:.1f} s")
     if args.compare:
-        result["variants"] = compare_variants(result, settings, args.duration, args.timing)
+        result["variants"] = compare_variants(result, settings, args.duration, args.timing,
+                                              params)
     print(f"wrote {write_validation(result, args.out)}")
     return 0
 

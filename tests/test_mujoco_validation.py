@@ -80,3 +80,25 @@ def test_bad_settings_are_refused_by_name(validation, args, word, tmp_path: Path
     err = capsys.readouterr().err
     assert err.startswith("error: ") and word in err
     assert not (tmp_path / "bad.json").exists()
+
+
+@pytest.mark.parametrize("preset", ["mecanum4", "omni4-x"])
+def test_validation_on_four_wheels_passes_its_checks(validation, preset):
+    params = RobotParams.preset(preset)
+    res = validation.validate_mujoco(params, twists=[("fwd", (0.4, 0.0, 0.0)),
+                                                     ("spin", (0.0, 0.0, 2.0))],
+                                     duration=1.5, timing=False)
+    s = res["summary"]
+    assert s["steady_state_passed"] and s["max_slip_pct"] < 1.0, s
+    assert s["faults_passed"], s["fault_checks"]
+    assert "free_matches_model" in s["fault_checks"]
+    for row in res["steady_state"]:
+        assert abs(row["speed_error_pct"]) < 1.5 and row["direction_error_deg"] < 0.5
+        assert 0.0 < row["time_constant_s"] < 0.1
+    assert len(res["params"]["wheels"]) == 4
+
+
+def test_cli_validation_takes_a_preset(validation, tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]):
+    assert validation.main(["--preset", "bogus", "--out", str(tmp_path / "bad.json")]) == 2
+    assert "preset" in capsys.readouterr().err

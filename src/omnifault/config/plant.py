@@ -50,8 +50,10 @@ class MujocoSettings(pydantic.BaseModel):
         How an omni wheel meets the floor (module notes of :mod:`omnifault.sim.mujoco_plant`):
         ``capsule`` (default), one capsule with an anisotropic contact pair (low friction along
         the axle stands in for the rollers); ``rollers``, explicit passive rollers on hinges
-        with isotropic friction. The ``roller_*`` settings apply to ``rollers`` only (changing
-        one with ``capsule`` is refused).
+        with isotropic friction, omni wheels only (a mecanum wheel is a capsule turned across
+        its roller axis; a scenario with ``rollers`` and a roller angle other than 90 deg is
+        refused). The ``roller_*`` settings apply to ``rollers`` only (changing one with
+        ``capsule`` is refused).
     timestep : float
         Physics step [s] requested; the plant uses ``dt / round(dt / timestep)`` so that an
         integer number of physics steps spans each control period. The 2.5 ms default serves

@@ -393,11 +393,14 @@ class Scenario(Strict):
                 f"plant.mismatch.wheel_radius_pct lists {len(pct)} values but the robot has "
                 f"{n} wheels"
             )
-        if self.plant.type == "mujoco" and self.robot_params().wheels is not None:
-            raise ValueError(
-                "plant.type = mujoco builds radial omni wheels only: the robot's wheel list or "
-                "mecanum4 preset needs plant: kinematic"
-            )
+        if self.plant.type == "mujoco" and self.plant.mujoco_settings().wheel_model == "rollers":
+            for i, w in enumerate(self.robot_params().as_wheels()):
+                if abs(math.sin(w.roller_angle)) != 1.0:
+                    raise ValueError(
+                        "plant.mujoco.wheel_model = rollers builds omni wheels only (roller "
+                        f"angle 90 deg); wheel {i + 1} has {math.degrees(w.roller_angle):g} deg: "
+                        "use wheel_model capsule"
+                    )
         if self.controller.dt != self.dt:
             # the controller's sample time is the scenario's
             self.controller = self.controller.model_copy(update={"dt": self.dt})

@@ -89,7 +89,9 @@ def make_plant(sc: Scenario, rng: np.random.Generator) -> Plant:
                 "plant: mujoco models its own slip and motor dynamics: plant.slip and "
                 "plant.motor_tau apply to the kinematic plant only"
             )
-        radii = None if uniform else [true_params.wheel_radius * f for f in factors]
+        radii = None if uniform else [
+            w.radius * f for w, f in zip(true_params.as_wheels(), factors, strict=True)
+        ]
         return MujocoPlant(
             true_params, sc.fault_schedule(), sc.dt, settings=pc.mujoco_settings(), rng=rng,
             wheel_std=sc.noise.wheel_std, wheel_radii=radii, max_wheel_accel=accel,

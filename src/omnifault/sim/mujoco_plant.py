@@ -1,4 +1,5 @@
-"""A MuJoCo rigid-body plant of the N-wheel omni base, with its actuator faults in physics.
+"""A MuJoCo rigid-body plant of an N-wheel omnidirectional base (omni or mecanum wheels, any
+geometry of :class:`omnifault.model.RobotParams`), with its actuator faults in physics.
 
 The plant has the interface of :class:`omnifault.sim.plant.KinematicPlant` (``reset``, ``step``,
 ``last_omega_actual``, ``n_wheels``), so the simulator, the detector and the controller run on it
@@ -11,7 +12,9 @@ Model
   ``body_radius`` and height ``chassis_height``.
 * **Wheels**: one body per wheel at ``L (cos theta_i, sin theta_i)``, axle pointing at the centre
   (``-(cos theta_i, sin theta_i, 0)``) so that a positive wheel speed moves the contact along
-  ``(-sin theta_i, cos theta_i)``, the row of :attr:`RobotParams.S_body`. Each turns on a hinge
+  ``(-sin theta_i, cos theta_i)``, the row of :attr:`RobotParams.S_body` (a wheel list: at each
+  wheel's contact point ``(x, y)`` with its own radius, hinge along ``-a``, the axle of
+  :mod:`omnifault.model.geometry`; mecanum wheels below). Each turns on a hinge
   with viscous bearing damping and a rotor armature (a geared motor's reflected inertia), driven
   by a **velocity actuator** (torque ``kv (omega_ref - omega)``) clipped to ``+-torque_limit``;
   the implicit integrator treats the actuator damping implicitly, so the servo stays stable at
@@ -48,6 +51,42 @@ Model
   50 % more cost, so it is off by default. Without the armature, the first 0.1 s from rest
   slipped up to 45 mm/s (74 % overshoot at 0.05 m/s); a stiffer contact (``solref`` 0.004 s)
   damps that transient too but raises the turning slip to 1.8 %.
+
+Mecanum wheels (capsule model)
+------------------------------
+A wheel with roller angle ``alpha`` (:mod:`omnifault.model.geometry`) lets its contact slide
+freely across the roller axis ``n = (sin(delta + alpha), -cos(delta + alpha))`` and imposes
+``n . v_c = r omega sin(alpha)`` along it. The capsule model builds exactly that constraint: the
+capsule and its hinge are turned about the vertical so that the capsule's axis -- the
+low-friction first tangent of its contact frame -- lies across ``n`` (hinge ``z x n``, times the
+sign of ``sin alpha``), and the grip runs along ``n``. Turning at ``omega'`` the capsule moves its
+contact by ``r omega'`` along ``n``, so the joint turns at ``omega' = omega |sin alpha|``:
+:class:`WheelMount` ``gear = 1 / |sin alpha|`` is the actuator's gear (the servo's reference,
+gain and torque limit stay in wheel units, and joint torque is ``gear`` times motor torque, the
+same power), the joint's damping and armature are reflected by ``gear^2`` and the wheel's axle
+inertia is topped up to ``gear^2`` times its own through the armature;
+``last_omega_actual`` and :meth:`MujocoPlant.wheel_speeds` report wheel speeds (joint speed
+times ``gear``). For an omni wheel (``alpha = 90 deg``) ``gear`` is exactly 1 and the capsule is
+the one above; the radial form builds the MJCF it always did, byte for byte. Faults act on the
+joint as for omni wheels. Measured (``python benchmarks/mujoco_validation.py --preset
+mecanum4``): 0.04-0.13 % slip and 0.3-0.4 % speed error (0.00 deg of direction error) in pure
+translations and rotation, 0.9 % slip when translating and turning, time constant 0.02-0.05 s,
+settled within 0.17 s. Explicit rollers at 45 deg are not built: ``wheel_model: rollers`` is
+refused for a wheel whose roller angle is not 90 deg (naming the wheel).
+
+Over-actuated bases (four wheels) and faults
+--------------------------------------------
+Three wheels fix the twist; a fourth that fails does not leave the others consistent. A free
+wheel constrains nothing: the base follows the three working wheels (1.5-4.6 % from
+:func:`omnifault.model.fault_twist_map`'s free model under ``mixed``) and the dead wheel is
+dragged round at its rolling speed. A locked wheel is braked exactly, but the three soft servos
+(``kv`` 0.5 N m s/rad) push against its friction, so it skids a little and the base goes most
+of the way from the healthy motion to the locked-constraint model (forward 0.3 m/s, wheel 1
+locked: 9 % from the model on ``mecanum4``, 4 % on ``omni4-x``, about 50 % from the healthy
+motion; under ``mixed`` at 90 % of the wheel speed limit on ``mecanum4`` 46 %). Partial and
+stuck wheels fight the others the same way (their servo yields: a wheel stuck at 5 rad/s turns
+at 4.1-4.3 rad/s). The validation's four-wheel fault checks therefore ask that the base moves
+towards each fault's model, that the locked contact slows and that the free one matches.
 
 Passive rollers (``wheel_model: rollers``)
 ------------------------------------------
@@ -174,6 +213,7 @@ failed wheel stay free on their hinges.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -184,7 +224,10 @@ from omnifault.model import Fault, FaultKind, FaultSchedule, RobotParams
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["MujocoPlant", "MujocoSettings", "build_mjcf", "physics_substeps"]
+__all__ = [
+    "MujocoPlant", "MujocoSettings", "WheelMount", "build_mjcf", "physics_substeps",
+    "wheel_mounts",
+]
 
 def _f(x: float) -> str:
     return repr(float(x))
@@ -199,6 +242,46 @@ def physics_substeps(dt: float, timestep: float) -> int:
     return max(1, int(round(dt / timestep)))
 
 
+@dataclass(frozen=True)
+class WheelMount:
+    """Where and how one wheel body is built: contact point ``(x, y)`` [m] on the body, the
+    unit ``hinge_axis`` of its joint (body frame) and ``gear``, wheel speed per joint speed.
+
+    For an omni wheel the hinge is the axle and ``gear`` is 1. For a mecanum wheel (roller
+    angle ``alpha``) the capsule's hinge runs across the roller axis ``n`` and turns at
+    ``omega |sin alpha|`` (``gear = 1 / |sin alpha|``), see the module notes.
+    """
+
+    x: float
+    y: float
+    hinge_axis: tuple[float, float, float]
+    gear: float
+    roller_angle: float
+
+
+def wheel_mounts(params: RobotParams) -> list[WheelMount]:
+    """:class:`WheelMount` of every wheel of ``params`` (either form of :class:`RobotParams`)."""
+    if params.wheels is None:
+        L = params.body_radius
+        return [
+            WheelMount(L * math.cos(th), L * math.sin(th),
+                       (-math.cos(th), -math.sin(th), 0.0), 1.0, 0.5 * math.pi)
+            for th in params.wheel_angles
+        ]  # fmt: skip
+    out = []
+    for w in params.wheels:
+        sa = math.sin(w.roller_angle)
+        sign = 1.0 if sa > 0 else -1.0
+        # n = sign (sin(d + a), -cos(d + a)) is the roller axis the wheel drives along; the
+        # hinge z x n = sign (cos(d + a), sin(d + a)) makes a positive joint speed move the base
+        # along +n, and the capsule's axis (its low-friction direction) lies across n
+        beta = w.drive_angle + w.roller_angle
+        axis = (sign * math.cos(beta), sign * math.sin(beta), 0.0)
+        gear = 1.0 / abs(sa)  # exactly 1 for omni wheels
+        out.append(WheelMount(w.x, w.y, axis, gear, w.roller_angle))
+    return out
+
+
 def build_mjcf(
     params: RobotParams,
     settings: MujocoSettings,
@@ -208,15 +291,19 @@ def build_mjcf(
     """MJCF text of the base (see the module notes) with physics step ``timestep`` [s];
     ``wheel_radii`` (n,) [m] gives each wheel its own radius (default ``params.wheel_radius``),
     each axle at its own height above the floor."""
-    if params.wheels is not None:
-        raise ValueError(
-            "the MuJoCo plant builds radial omni wheels only (robot.wheel_angles_deg, or the "
-            "omni3, omni4-plus and omni4-x presets); use plant: kinematic for this geometry"
-        )
+    mounts = wheel_mounts(params)
+    if settings.wheel_model == "rollers":
+        for i, mount in enumerate(mounts):
+            if mount.gear != 1.0:
+                raise ValueError(
+                    "plant.mujoco.wheel_model = rollers builds omni wheels only (roller angle 90 "
+                    f"deg); wheel {i + 1} has a {math.degrees(mount.roller_angle):g} deg roller "
+                    "angle: use wheel_model capsule"
+                )
     s = settings
     r, L = params.wheel_radius, params.body_radius
     radii = (
-        np.full(params.n_wheels, r) if wheel_radii is None
+        np.array([w.radius for w in params.as_wheels()]) if wheel_radii is None
         else np.asarray(wheel_radii, dtype=float)
     )  # fmt: skip
     if radii.shape != (params.n_wheels,) or np.any(radii <= 0) or not np.isfinite(radii).all():
@@ -233,17 +320,17 @@ def build_mjcf(
     # constraint Jacobian solves about 30 % faster than the dense one MuJoCo picks below 60
     jacobian = ' jacobian="sparse"' if s.wheel_model == "rollers" else ""
     wheels, pairs, acts, eqs = [], [], [], []
-    for i, th in enumerate(params.wheel_angles):
-        c, sn = math.cos(th), math.sin(th)
+    for i, mount in enumerate(mounts):
         ri = float(radii[i])
-        inner, wheel_pairs = wheel(i, ri, s)
+        inner, wheel_pairs = wheel(i, ri, s, mount.gear)
         wheels.append(
-            f'<body name="wheel{i}" pos="{_vec([L * c, L * sn, ri - r])}" '
-            f'zaxis="{_vec([-c, -sn, 0.0])}">' + inner + "</body>"
+            f'<body name="wheel{i}" pos="{_vec([mount.x, mount.y, ri - r])}" '
+            f'zaxis="{_vec(mount.hinge_axis)}">' + inner + "</body>"
         )
         pairs += wheel_pairs
+        gear = "" if mount.gear == 1.0 else f' gear="{_f(mount.gear)}"'
         acts.append(
-            f'<velocity name="wheel{i}" joint="wheel{i}" kv="{_f(s.kv)}" forcelimited="true" '
+            f'<velocity name="wheel{i}" joint="wheel{i}" kv="{_f(s.kv)}"{gear} forcelimited="true" '
             f'forcerange="{_vec([-s.torque_limit, s.torque_limit])}"/>'
         )
         eqs.append(
@@ -270,15 +357,22 @@ def build_mjcf(
     )
 
 
-def _wheel_joint(i: int, s: MujocoSettings) -> str:
+def _wheel_joint(i: int, s: MujocoSettings, gear: float = 1.0, axle_inertia: float = 0.0) -> str:
+    # the joint turns at omega / gear: damping and rotor inertia reflected by gear^2, and the
+    # wheel's own axle inertia (in the body) topped up to gear^2 times it in the armature
+    g2 = gear * gear
+    armature = s.wheel_armature * g2 + (g2 - 1.0) * axle_inertia
     return (
-        f'<joint name="wheel{i}" type="hinge" axis="0 0 1" damping="{_f(s.wheel_damping)}" '
-        f'armature="{_f(s.wheel_armature)}"/>'
+        f'<joint name="wheel{i}" type="hinge" axis="0 0 1" '
+        f'damping="{_f(s.wheel_damping * g2)}" armature="{_f(armature)}"/>'
     )
 
 
-def _capsule_wheel(i: int, r: float, s: MujocoSettings) -> tuple[str, list[str]]:
-    """Body contents (wheel frame: z = axle) and floor pair of capsule wheel ``i``."""
+def _capsule_wheel(
+    i: int, r: float, s: MujocoSettings, gear: float = 1.0
+) -> tuple[str, list[str]]:
+    """Body contents (wheel frame: z = hinge) and floor pair of capsule wheel ``i``; ``gear``
+    is ``1 / sin(roller angle)`` (module notes: mecanum wheels)."""
     mw, hw = s.wheel_mass, s.wheel_half_width
     w_axle = 0.5 * mw * r**2
     w_perp = 0.25 * mw * r**2 + mw * (2 * hw) ** 2 / 12.0
@@ -286,7 +380,7 @@ def _capsule_wheel(i: int, r: float, s: MujocoSettings) -> tuple[str, list[str]]
     inner = (
         f'<inertial pos="0 0 0" mass="{_f(mw)}" '
         f'diaginertia="{_vec([w_perp, w_perp, w_axle])}"/>'
-        + _wheel_joint(i, s)
+        + _wheel_joint(i, s, gear, w_axle)
         + f'<geom name="wheel{i}" type="capsule" size="{_vec([r, hw])}" contype="0" '
         f'conaffinity="0" rgba="0.15 0.15 0.15 1"/>'
     )
@@ -297,9 +391,12 @@ def _capsule_wheel(i: int, r: float, s: MujocoSettings) -> tuple[str, list[str]]
     return inner, [pair]
 
 
-def _roller_wheel(i: int, r: float, s: MujocoSettings) -> tuple[str, list[str]]:
+def _roller_wheel(
+    i: int, r: float, s: MujocoSettings, gear: float = 1.0
+) -> tuple[str, list[str]]:
     """Body contents (wheel frame: z = axle) and floor pairs of roller wheel ``i``: a hub and
-    ``roller_count`` rollers on hinges tangent to the wheel circle."""
+    ``roller_count`` rollers on hinges tangent to the wheel circle (omni wheels: ``gear`` 1)."""
+    assert gear == 1.0
     g = s.rollers(r)
     rho, a, d, z = g.radius, g.half_length, g.axis_radius, g.row_offset
     n = s.roller_count
@@ -461,6 +558,9 @@ class MujocoPlant:
             dtype=int,
         ).reshape(self.n_wheels, n_rollers)
         self._act = np.array([m.actuator(f"wheel{i}").id for i in range(self.n_wheels)])
+        # wheel speed per joint speed (1 for omni wheels; mecanum: module notes)
+        self._gear = np.array([w.gear for w in wheel_mounts(params)])
+        self._limits = params.wheel_speed_limits
         self._eq = np.array([m.equality(f"lock{i}").id for i in range(self.n_wheels)])
         self._kv = self.settings.kv
         self._tau = self.settings.torque_limit
@@ -548,7 +648,7 @@ class MujocoPlant:
     def step(self, omega_cmd: ArrayLike, t: float) -> FloatArray:
         """Hold ``omega_cmd`` [rad/s] for ``dt`` from time ``t``; return the true pose after it.
 
-        Commands are clipped to ``+-max_wheel_speed`` as in the kinematic plant; with
+        Commands are clipped to each wheel's speed limit as in the kinematic plant; with
         ``max_wheel_accel`` the servo reference ramps towards them at that rate. The returned
         ``phi`` is continuous (unwrapped).
         """
@@ -560,8 +660,7 @@ class MujocoPlant:
             )
         if not math.isfinite(t):
             raise ValueError(f"t must be a finite time [s], got {t}")
-        wmax = self.params.max_wheel_speed
-        cmd = np.clip(cmd, -wmax, wmax)
+        cmd = np.clip(cmd, -self._limits, self._limits)
         noise = None
         if self.wheel_std > 0:
             assert self.rng is not None
@@ -592,7 +691,7 @@ class MujocoPlant:
                 f"the MuJoCo simulation diverged at t = {t:.3f} s; lower settings.timestep or "
                 "soften the contacts (solref/solimp)"
             )
-        self.last_omega_actual = (d.qpos[self._wheel_qpos] - angle0) / self.dt
+        self.last_omega_actual = self._gear * (d.qpos[self._wheel_qpos] - angle0) / self.dt
         yaw = _yaw(d.qpos[3:7])
         # unwrap: the base turns far less than pi per control period
         self._phi += math.remainder(yaw - self._phi, 2.0 * math.pi)
@@ -666,7 +765,7 @@ class MujocoPlant:
 
     def wheel_speeds(self) -> FloatArray:
         """Instantaneous wheel joint speeds [rad/s], shape ``(n,)``."""
-        return self.data.qvel[self._wheel_dof].copy()
+        return self._gear * self.data.qvel[self._wheel_dof]
 
     def roller_speeds(self) -> FloatArray:
         """Instantaneous roller hinge speeds [rad/s] relative to their wheel, shape
