@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from _drive import simulate
 
-from omnifault.config import load_scenario, scenario_from_dict
+from omnifault.config import NavigatorSettings, load_scenario, scenario_from_dict
 from omnifault.estimation import DetectorSettings, FaultDetector, divergence_curves
 from omnifault.estimation.blindness import (
     bank_wheel_variances,
@@ -118,4 +118,5 @@ def test_closed_loop_records_blind_time() -> None:
     assert blind["wheel 2"] <= 1.0 and blind["wheel 3"] <= 1.0
     d["navigator"]["blind_every"] = 1
     every = sim.run(scenario_from_dict(d)).metrics.detection.blind_s
-    assert every is not None and abs(every["wheel 1"] - blind["wheel 1"]) <= 0.5
+    period_s = NavigatorSettings().blind_every * d["dt"]
+    assert every is not None and abs(every["wheel 1"] - blind["wheel 1"]) <= period_s

@@ -56,7 +56,7 @@ class NavigatorSettings(Strict):
         "[s] (omnifault.estimation.blindness)",
     )
     blind_every: int = Field(
-        5, ge=1, le=1000,
+        10, ge=1, le=1000,
         description="the blindness forecast is computed every this many control periods",
     )
     self_test: bool = Field(
