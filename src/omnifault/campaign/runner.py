@@ -6,6 +6,8 @@ import contextlib
 import json
 import math
 import os
+import signal
+import threading
 import time
 import warnings
 from collections.abc import Iterator
@@ -349,8 +351,9 @@ def _execute(
 
     def emit(rec: dict[str, Any]) -> None:
         nonlocal last_checkpoint
-        journal.append(rec)
-        records.append(rec)
+        with _sigint_deferred():  # a Ctrl-C between the two would leave the tables a row short
+            journal.append(rec)
+            records.append(rec)
         counts.new += 1
         counts.add(rec)
         if bar is not None:
@@ -392,6 +395,21 @@ def _execute(
         df = records_to_frame(latest_records(records, spec.runs), controllers)
         files += write_tables(df, out)
     return df, counts, resumed, files
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold SIGINT back for the block (POSIX main thread; elsewhere a no-op): the
+    ``KeyboardInterrupt`` of a Ctrl-C that arrives meanwhile is raised right after it."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not \
+            threading.main_thread():  # fmt: skip
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _progress(enabled: bool, total: int, initial: int, name: str,
