@@ -45,7 +45,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from output import load_average, write_report  # noqa: E402
 
-from omnifault.config import load_scenario, scenario_from_dict  # noqa: E402
+from omnifault.config import NavigatorSettings, load_scenario, scenario_from_dict  # noqa: E402
 from omnifault.estimation import FaultDetector  # noqa: E402
 from omnifault.estimation.blindness import detector_forecast, rollout  # noqa: E402
 from omnifault.model import RobotParams  # noqa: E402
@@ -185,7 +185,8 @@ def blind_start(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
 def blindness_cost(repeats: int, sim: Simulator | None = None) -> dict[str, Any]:
     """What the blindness watch costs: one forecast (a 20-step plan, three wheels) timed
     alone, and the 60 s ``paper`` mission's wall time per step with the forecast every step,
-    every 5 (the default) and every 1000 (about never), medians of ``repeats`` runs."""
+    every ``NavigatorSettings().blind_every`` periods (the default) and every 1000 (about
+    never), medians of ``repeats`` runs."""
     sim = sim or Simulator()
     det = FaultDetector(RobotParams(), 0.1)
     det.reset(np.zeros(3))
@@ -201,7 +202,8 @@ def blindness_cost(repeats: int, sim: Simulator | None = None) -> dict[str, Any]
     base = load_scenario("paper").model_dump(mode="json")
     sim.run("paper")  # compile and warm up
     per_step: dict[str, float] = {}
-    for every in (1, 5, 1000):
+    default = NavigatorSettings().blind_every
+    for every in (1, default, 1000):
         d = json.loads(json.dumps(base))
         d["navigator"]["blind_every"] = every
         sc = scenario_from_dict(d)
@@ -210,8 +212,8 @@ def blindness_cost(repeats: int, sim: Simulator | None = None) -> dict[str, Any]
             m = sim.run(sc).metrics
             walls.append(m.wall_time_s / max(m.solver.steps, 1))
         per_step[str(every)] = float(np.median(walls) * 1e3)
-    return {"forecast_us": forecast_us, "step_ms": per_step,
-            "added_us_per_step_default": (per_step["5"] - per_step["1000"]) * 1e3,
+    return {"forecast_us": forecast_us, "step_ms": per_step, "default_every": default,
+            "added_us_per_step_default": (per_step[str(default)] - per_step["1000"]) * 1e3,
             "added_us_per_step_every": (per_step["1"] - per_step["1000"]) * 1e3}
 
 
@@ -267,7 +269,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         report["blindness_cost"] = cost
         print(f"blindness forecast {cost['forecast_us']:.0f} us per call; paper mission "
               f"{cost['step_ms']['1000']:.3f} ms per step without, "
-              f"+{cost['added_us_per_step_default']:.0f} us every 5 steps (default), "
+              f"+{cost['added_us_per_step_default']:.0f} us every {cost['default_every']} steps "
+              f"(default), "
               f"+{cost['added_us_per_step_every']:.0f} us every step")  # fmt: skip
     report["wall_s"] = time.perf_counter() - t0
     report["load_average_end"] = load_average()

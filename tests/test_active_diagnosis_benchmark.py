@@ -42,7 +42,8 @@ def test_quick_mode_scores_the_self_test_and_the_blind_start(
     # blind along the first leg: the passive delay is at least the blind time counted
     assert b["blind_median_s"] >= 5.0 and b["delay_median_s"] >= b["blind_median_s"]
     cost = r["blindness_cost"]
-    assert cost["forecast_us"] > 0 and set(cost["step_ms"]) == {"1", "5", "1000"}
+    every = cost["default_every"]
+    assert cost["forecast_us"] > 0 and set(cost["step_ms"]) == {"1", str(every), "1000"}
 
 
 def test_registered_with_the_bench_launcher() -> None:
