@@ -390,8 +390,9 @@ def test_cli_lie_preset_json_lists_every_combination() -> None:
 
 
 def test_mecanum_mission_with_a_locked_wheel_completes() -> None:
-    """The paper's mission on the mecanum preset, wheel 3 locking at 10 s: the NMPC (on its
-    least-squares model) and the detector bring it home on the constrained plant."""
+    """The paper's mission on the mecanum preset, wheel 3 locking at 10 s: the NMPC and the
+    detector (on the held-wheel model: the rolling constraint) bring it home on the constrained
+    plant and name the kind."""
     from omnifault.sim import Simulator
 
     data = load_scenario("paper").model_dump(mode="json")
@@ -399,3 +400,4 @@ def test_mecanum_mission_with_a_locked_wheel_completes() -> None:
     res = Simulator().run(scenario_from_dict(data), controller="fault-aware", seed=0)
     assert res.metrics.status == "completed" and res.metrics.waypoints_reached == 5
     assert res.metrics.detection.detected and res.metrics.detection.wheel == 3
+    assert res.metrics.detection.kind == "locked"

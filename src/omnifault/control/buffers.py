@@ -32,6 +32,11 @@ class SolverBuffers:
         Reference poses and diagonal tracking weights per stage (last row: terminal).
     gamma, offset : ndarray, shape (nu,)
         Wheel effectiveness and stuck-wheel speeds [rad/s] of the model.
+    mix : ndarray, shape (n_mix,)
+        The wheel mix of the failed-wheel model (column-major ``nu x nu``; empty for three
+        wheels, see :func:`omnifault.control.problem.mix_size`).
+    wheel : ndarray, shape (nu + n_mix,)
+        ``offset`` and ``mix`` in one array (they are views of it): the solver's input.
     obs : ndarray, shape (N+1, max(M, 1), 3)
         Obstacle slots ``[x, y, inflated radius]`` [m] of each stage ``k = 0..N`` (where a
         moving obstacle is predicted at ``t + k dt``; a static one the same at every stage);
@@ -55,6 +60,8 @@ class SolverBuffers:
     qw: FloatArray
     gamma: FloatArray
     offset: FloatArray
+    mix: FloatArray
+    wheel: FloatArray
     obs: FloatArray
     obs_on: IntArray
     fixed: IntArray
@@ -64,15 +71,20 @@ class SolverBuffers:
     info: FloatArray
 
     @classmethod
-    def zeros(cls, N: int, nx: int, nu: int, M: int) -> SolverBuffers:
-        """Fresh arrays (``gamma`` ones, everything else zero)."""
+    def zeros(cls, N: int, nx: int, nu: int, M: int, n_mix: int = 0) -> SolverBuffers:
+        """Fresh arrays (``gamma`` ones, the mix the identity, everything else zero)."""
+        wheel = np.zeros(nu + n_mix)
+        if n_mix:
+            wheel[nu:] = np.eye(nu).ravel(order="F")
         return cls(
             N=N, nx=nx, nu=nu, M=M,
             x0=np.zeros(nx),
             ref=np.zeros((N + 1, 3)),
             qw=np.zeros((N + 1, 3)),
             gamma=np.ones(nu),
-            offset=np.zeros(nu),
+            offset=wheel[:nu],
+            mix=wheel[nu:],
+            wheel=wheel,
             obs=np.zeros((N + 1, max(M, 1), 3)),
             obs_on=np.zeros(max(M, 1), dtype=np.int32),
             fixed=np.zeros(nu, dtype=np.int32),
@@ -84,7 +96,7 @@ class SolverBuffers:
 
     def like(self) -> SolverBuffers:
         """A new set of arrays with the same dimensions and a copy of the parameters."""
-        out = SolverBuffers.zeros(self.N, self.nx, self.nu, self.M)
-        for name in ("x0", "ref", "qw", "gamma", "offset", "obs", "obs_on", "fixed", "term"):
+        out = SolverBuffers.zeros(self.N, self.nx, self.nu, self.M, self.mix.size)
+        for name in ("x0", "ref", "qw", "gamma", "wheel", "obs", "obs_on", "fixed", "term"):
             getattr(out, name)[:] = getattr(self, name)
         return out

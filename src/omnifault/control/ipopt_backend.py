@@ -19,6 +19,7 @@ from omnifault.control.problem import (
     TrajectoryEvaluation,
     build_nlp,
     evaluate_trajectory,
+    mix_size,
 )
 from omnifault.control.rates import clip_rates, rate_limit
 from omnifault.control.settings import NMPCSettings
@@ -92,7 +93,9 @@ class IpoptBackend:
     ) -> None:
         N = settings.horizon
         self.name = "ipopt" if plugin == "ipopt" else f"{plugin}-{qpsol}"
-        self.buffers = SolverBuffers.zeros(N, fns.nx, fns.nu, fns.max_obstacles)
+        self.buffers = SolverBuffers.zeros(
+            N, fns.nx, fns.nu, fns.max_obstacles, mix_size(fns.params)
+        )
         self.message = ""
         self.warm = False
         self.fns = fns
@@ -125,7 +128,7 @@ class IpoptBackend:
                 b.ref.ravel(),
                 b.qw.ravel(),
                 b.gamma,
-                b.offset,
+                b.wheel,
                 b.obs[:, : b.M].ravel(),
                 [s.dt, s.input_weight, s.input_rate_weight],
                 b.term,

@@ -97,7 +97,7 @@ class NativeSQP:
         self._eval_work = (np.zeros(nd), np.zeros(ni, dtype=np.int32))
         self.iopt[IntOption.N], self.iopt[IntOption.NU], self.iopt[IntOption.M] = b.N, b.nu, b.M
         arrays = (
-            self.iopt, self.dopt, b.x0, b.ref, b.qw, b.gamma, b.offset, b.obs, b.obs_on,
+            self.iopt, self.dopt, b.x0, b.ref, b.qw, b.gamma, b.wheel, b.obs, b.obs_on,
             b.fixed, b.term, b.X, b.U, self.lam, self.pi, self.work, self.iwork, b.info,
         )  # fmt: skip
         self._ptrs = [a.ctypes.data for a in arrays]
@@ -117,7 +117,7 @@ class NativeSQP:
             )
         work, iwork = self._eval_work
         arrays = (
-            self.iopt, self.dopt, buf.ref, buf.qw, buf.gamma, buf.offset, buf.obs, buf.obs_on,
+            self.iopt, self.dopt, buf.ref, buf.qw, buf.gamma, buf.wheel, buf.obs, buf.obs_on,
             buf.term, buf.X, buf.U, work, iwork, buf.info,
         )  # fmt: skip
         return SolverStatus(self.lib.omf_evaluate(*(a.ctypes.data for a in arrays)))

@@ -19,6 +19,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -49,7 +50,14 @@ from omnifault.control.reference import shape_around_obstacles
 from omnifault.control.settings import NMPCSettings
 from omnifault.control.sqp_backend import SqpBackend
 from omnifault.control.weights import is_degraded, tracking_weights
-from omnifault.model import Obstacle, ObstacleForecast, RobotParams, step_exact
+from omnifault.model import (
+    Obstacle,
+    ObstacleForecast,
+    RobotParams,
+    controllable,
+    failed_wheel_mix,
+    step_exact,
+)
 from omnifault.model.validation import check_gamma, check_nonnegative, check_vector
 
 FloatArray = NDArray[np.float64]
@@ -193,6 +201,9 @@ class NMPC:
         self._has_solution = False
         self._last_gamma = np.ones(self.n)
         self._last_offset = np.zeros(self.n)
+        self._mix: FloatArray | None = None
+        self._mix_key: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
+        self._last_mix_key: tuple[tuple[int, ...], tuple[int, ...]] = self._mix_key
         self._clear_side_memory()
 
     def _clear_side_memory(self) -> None:
@@ -423,17 +434,16 @@ class NMPC:
         pred[0] = x
         for k in range(self.N):
             u = U[k] if U is not None and k < len(U) else self._zero
-            pred[k + 1] = step_exact(self.params, pred[k], u, self.dt, gamma, offset)
+            pred[k + 1] = step_exact(self.params, pred[k], u, self.dt, gamma, offset, self._mix)
         return pred
 
     def _stop(
         self, t0: float, xv: FloatArray, r: FloatArray, g: FloatArray, o: FloatArray,
         failed: NDArray[np.bool_],
     ) -> tuple[FloatArray, StepInfo]:  # fmt: skip
-        """Two or more failed wheels: zero command (with a rate limit: braking to zero at
-        the limit), no solve, warm start forgotten. The paper's analysis covers a single
-        failure: with two failed wheels the base has one input direction left and is not
-        controllable."""
+        """Failed wheels that leave the base uncontrollable (any two of three, two locked of
+        four): zero command (with a rate limit: braking to zero at the limit), no solve, warm
+        start forgotten."""
         self.backend.reset()
         self._has_solution = False
         self._plan = None
@@ -548,9 +558,29 @@ class NMPC:
             b.term[:2] = r[-1, :2]
         b.gamma[:] = g
         b.offset[:] = o
+        self._write_mix(b)
         b.fixed[:] = failed
         b.x0[:3] = xv
         b.x0[3:] = self._u_prev
+
+    def _set_model(self, g: FloatArray, o: FloatArray, free: Sequence[int]) -> bool:
+        """The failed-wheel model of this step from ``gamma, offset`` and the free-spinning
+        wheels (1-based): every wheel off its command is held at its speed, a free one is left
+        out (:func:`omnifault.model.wheel_mix`; no mix for three wheels). Returns whether the
+        base stays controllable with the completely failed wheels (taken as locked unless
+        free; :func:`omnifault.model.controllable`)."""
+        fr = tuple(sorted({int(w) for w in free}))
+        if any(not 1 <= w <= self.n for w in fr):
+            raise ValueError(f"free must hold wheel numbers 1..{self.n}, got {list(free)}")
+        dead = tuple(i + 1 for i in range(self.n) if g[i] <= FAILED_GAMMA and i + 1 not in fr)
+        self._mix = failed_wheel_mix(self.params, g, o, fr)
+        self._mix_key = (dead, fr)
+        return _controllable(self.params, dead, fr)
+
+    def _write_mix(self, b: SolverBuffers) -> None:
+        if b.mix.size:
+            mix = np.eye(self.n) if self._mix is None else self._mix
+            b.mix[:] = mix.ravel(order="F")
 
     def _bound_u_prev(self) -> str:
         """With a rate limit, a previous command beyond the wheel bound (given as
@@ -566,7 +596,8 @@ class NMPC:
         """A fault (or its estimate) changed the model noticeably since the last solve: the
         previous plan was made for other dynamics."""
         return self._has_solution and bool(
-            (failed != (self._last_gamma <= FAILED_GAMMA)).any()
+            self._mix_key != self._last_mix_key
+            or (failed != (self._last_gamma <= FAILED_GAMMA)).any()
             or np.abs(g - self._last_gamma).max() >= 0.1
             or np.abs(o - self._last_offset).max() >= 1.0
         )
@@ -590,6 +621,7 @@ class NMPC:
             code, note = b.solve(), ""
         self._last_gamma[:] = g
         self._last_offset[:] = o
+        self._last_mix_key = self._mix_key
         return code, note
 
     def _apply(
@@ -660,6 +692,7 @@ class NMPC:
         gamma: ArrayLike,
         offset: ArrayLike | None = None,
         u_prev: ArrayLike | None = None,
+        free: Sequence[int] = (),
     ) -> tuple[FloatArray, StepInfo]:
         """Compute the wheel-speed command for the current pose.
 
@@ -678,6 +711,13 @@ class NMPC:
             [rad/s]; default: this controller's last output. With a rate limit a value
             beyond the wheel bound is clipped onto it (said in ``info.message``), so that
             the first step's limit and the bound always leave a command.
+        free : sequence of int, optional
+            Failed wheels (1-based, ``gamma = 0``) that spin freely instead of being locked.
+            With more than three wheels the model holds every failed wheel at its speed
+            (a locked wheel's rolling constraint exactly) and leaves a free one out; the
+            controller stops the robot when the failed wheels leave it uncontrollable (two
+            locked wheels of four), and drives on otherwise (one locked and one free, two
+            free). Three wheels: any second failed wheel stops it.
 
         Returns
         -------
@@ -693,8 +733,7 @@ class NMPC:
             self._u_prev = check_vector("u_prev", u_prev, self.n).copy()
         prev_note = self._bound_u_prev()
         failed = g <= FAILED_GAMMA
-        n_failed = int(failed.sum())
-        if n_failed >= 2 or self.n - n_failed < 2:
+        if not self._set_model(g, o, free):
             u, info = self._stop(t0, xv, r, g, o, failed)
             info.message = _join(info.message, prev_note)
             return u, info
@@ -803,7 +842,7 @@ class NMPC:
         X[0, :3] = xv
         X[0, 3:] = up
         for k in range(self.N):
-            X[k + 1, :3] = step_exact(self.params, X[k, :3], Ua[k], self.dt, g, o)
+            X[k + 1, :3] = step_exact(self.params, X[k, :3], Ua[k], self.dt, g, o, self._mix)
             X[k + 1, 3:] = Ua[k]
         buf.U[:] = Ua
         if self._n_moving or len(self._obstacles) > self.settings.max_obstacles:
@@ -820,6 +859,11 @@ class NMPC:
             "max_violation_m": ev.max_violation_m,
             "terminal_violation_m": ev.terminal_violation_m,
         }
+
+
+@lru_cache(maxsize=256)
+def _controllable(params: RobotParams, locked: tuple[int, ...], free: tuple[int, ...]) -> bool:
+    return controllable(params, locked, free)
 
 
 def _join(message: str, note: str) -> str:

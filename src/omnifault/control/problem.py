@@ -7,7 +7,10 @@ from them, the Ipopt reference through the symbolic NLP assembled from them;
 Stage ``k`` (``0 <= k < N``) has the augmented state ``x_k = [q_k, v_k]`` (pose and the
 previous wheel command, for the input-rate penalty) and the input ``u_k`` (wheel speeds):
 
-* dynamics ``x_{k+1} = [step_exact(q_k, u_k, dt, gamma, offset), u_k]`` (paper eq. 20);
+* dynamics ``x_{k+1} = [step_exact(q_k, u_k, dt, gamma, offset, mix), u_k]`` (paper eq. 20);
+  for more than three wheels the ``offset`` input carries the wheel mix of the failed-wheel
+  model after the stuck offsets (:func:`mix_size`; a locked wheel's rolling constraint held
+  exactly, :func:`omnifault.model.wheel_mix`);
 * residuals ``r_k`` such that ``|r_k|^2`` is the stage cost of eq. 18 plus the rate term:
   ``sqrt(Q) (q - ref)`` with the heading error as the pair ``(sin e, 1 - cos e)`` (periodic,
   no 2 pi jumps; ``sin^2 e + (1 - cos e)^2 = 4 sin^2(e/2)``), ``sqrt(R) u``,
@@ -88,6 +91,14 @@ def _obstacle_values(p: ca.SX, obs: ca.SX, m: int) -> ca.SX:
     return ca.vertcat(*out) if out else ca.SX(0, 1)
 
 
+def mix_size(params: RobotParams) -> int:
+    """Entries of the wheel mix (:func:`omnifault.model.wheel_mix`, column-major) that follow
+    the stuck offsets in the ``offset`` input: ``N^2`` for more than three wheels, else 0
+    (three wheels need no mix; their problem is the same as before it existed)."""
+    n = params.n_wheels
+    return n * n if n > 3 else 0
+
+
 def ocp_functions(params: RobotParams, max_obstacles: int) -> OCPFunctions:
     """Declare the stage and terminal functions for a robot geometry and obstacle slots."""
     n = params.n_wheels
@@ -98,7 +109,8 @@ def ocp_functions(params: RobotParams, max_obstacles: int) -> OCPFunctions:
     ref = ca.SX.sym("ref", 3)
     qw = ca.SX.sym("qw", 3)
     gamma = ca.SX.sym("gamma", n)
-    offset = ca.SX.sym("offset", n)
+    n_mix = mix_size(params)
+    offset = ca.SX.sym("offset", n + n_mix)
     obs = ca.SX.sym("obs", 3, m)
     dt = ca.SX.sym("dt")
     rw = ca.SX.sym("rw")
@@ -107,7 +119,8 @@ def ocp_functions(params: RobotParams, max_obstacles: int) -> OCPFunctions:
 
     q = x[:3]
     v = x[3:]
-    f = ca.vertcat(step_exact(params, q, u, dt, gamma, offset), u)
+    mix = ca.reshape(offset[n:], n, n) if n_mix else None
+    f = ca.vertcat(step_exact(params, q, u, dt, gamma, offset[:n], mix), u)
     r = ca.vertcat(_tracking_residual(q, ref, qw), ca.sqrt(rw) * u, ca.sqrt(rdw) * (u - v))
     c = _obstacle_values(q, obs, m)
 
@@ -199,7 +212,7 @@ def build_nlp(
     ref = ca.SX.sym("ref", 3, N + 1)
     qw = ca.SX.sym("qw", 3, N + 1)
     gamma = ca.SX.sym("gamma", nu)
-    offset = ca.SX.sym("offset", nu)
+    offset = ca.SX.sym("offset", nu + mix_size(fns.params))
     obs = ca.SX.sym("obs", 3, m * (N + 1))  # stage k: columns k m .. (k + 1) m - 1
     dt = ca.SX.sym("dt")
     rw = ca.SX.sym("rw")
@@ -282,7 +295,7 @@ def evaluate_trajectory(
     on = buf.obs_on[:m].astype(bool)
     for k in range(N):
         out = fns.stage(
-            buf.X[k], buf.U[k], buf.ref[k], buf.qw[k], buf.gamma, buf.offset, buf.obs[k, :m].T,
+            buf.X[k], buf.U[k], buf.ref[k], buf.qw[k], buf.gamma, buf.wheel, buf.obs[k, :m].T,
             settings.dt, settings.input_weight, settings.input_rate_weight,
         )  # fmt: skip
         f = np.asarray(out[0]).ravel()

@@ -8,7 +8,7 @@ from omnifault.control.buffers import SolverBuffers
 from omnifault.control.build import BuildInfo, build_library
 from omnifault.control.codes import Info, IntOption, RealOption, SolverStatus, WarmStart
 from omnifault.control.native import NativeSQP, load_library
-from omnifault.control.problem import OCPFunctions, TrajectoryEvaluation
+from omnifault.control.problem import OCPFunctions, TrajectoryEvaluation, mix_size
 from omnifault.control.rates import rate_limit
 from omnifault.control.settings import NMPCSettings
 
@@ -75,7 +75,9 @@ class SqpBackend:
 
     def __init__(self, fns: OCPFunctions, settings: NMPCSettings) -> None:
         self.build: BuildInfo = build_library(fns, settings.solver.cache_dir)
-        self.buffers = SolverBuffers.zeros(settings.horizon, fns.nx, fns.nu, fns.max_obstacles)
+        self.buffers = SolverBuffers.zeros(
+            settings.horizon, fns.nx, fns.nu, fns.max_obstacles, mix_size(fns.params)
+        )
         n_rows = settings.horizon * fns.n_stage_rows + fns.n_terminal_rows
         self.core = NativeSQP(load_library(self.build.path), self.buffers, n_rows)
         for i, v in real_options(fns, settings).items():

@@ -75,8 +75,13 @@ def _predict_sym(
     qth: ca.SX,
     dt: ca.SX,
     cal: tuple[ca.SX | ca.DM, ca.SX | ca.DM, ca.SX | ca.DM],
+    mix: ca.SX | None = None,
 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
     """Prediction of one filter: ``(x_pred, P_pred, F, Q, actual wheel speeds)``.
+
+    ``mix`` (n x n, more than three wheels) is the filter's failed-wheel model
+    (:func:`omnifault.model.wheel_mix`): the kinematics see ``mix a``, and the returned wheel
+    speeds are those.
 
     ``kin`` is :attr:`omnifault.model.CasadiKinematics.calibrated_jacobians`; ``cal`` the
     calibration in force ``(wheel_scale (n), yaw_scale, its covariance (n+1, n+1))``, taken as
@@ -85,7 +90,11 @@ def _predict_sym(
     base = g * omega + o
     a = base + s * (x[3] * omega + x[4] - base)
     k, b, Pcal = cal
+    if mix is not None:
+        a = ca.mtimes(mix, a)
     qn, Jq, Ja, C = kin(x[0:3], a, k, b, dt)
+    if mix is not None:
+        Ja = ca.mtimes(Ja, mix)  # d q_next / d (unmixed speeds)
     xn = ca.vertcat(qn, x[3], x[4])
     top = ca.horzcat(Jq, ca.mtimes(Ja, s * omega), ca.mtimes(Ja, s))
     F = ca.vertcat(top, ca.horzcat(ca.DM.zeros(2, 3), ca.DM.eye(2)))
@@ -130,6 +139,16 @@ def _common_inputs(n: int, H: int) -> list[tuple[str, int, int]]:
     ]
 
 
+def mixes(n: int) -> bool:
+    """The filters of an ``n``-wheel base take a wheel mix (an input ``Mix (n^2, H)``): more
+    than three wheels. Three wheels need none, and their functions are as before it existed."""
+    return n > 3
+
+
+def _mix_of(a: dict[str, ca.SX], n: int, h: int) -> ca.SX | None:
+    return ca.reshape(a["Mix"][:, h], n, n) if "Mix" in a else None
+
+
 def _separations_sym(
     kin: ca.Function,
     n: int,
@@ -154,7 +173,12 @@ def _separations_sym(
     sep, lsep = [], []
     for h in range(H):
         a_nom = a["Gnom"][:, h] * a["omega"] + a["Onom"][:, h]
+        mix = _mix_of(a, n, h)
+        if mix is not None:
+            a_nom = ca.mtimes(mix, a_nom)
         qh, _Jq, Ja, _C = kin(Xref[0:3], a_nom, k, b, a["dt"])
+        if mix is not None:
+            Ja = ca.mtimes(Ja, mix)
         d = qh - q_ref_next
         d = ca.vertcat(d[0], d[1], ca.atan2(ca.sin(d[2]), ca.cos(d[2])))
         quad = ca.mtimes([d.T, Sinv, d])
@@ -197,6 +221,7 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
         + [("z", 3, 1), ("r2", 3, 1), ("ref", H, 1), ("Gnom", n, H), ("Onom", n, H),
            ("thvar", 2, 1), ("rel", 1, 1), ("kcal", n, 1), ("bcal", 1, 1),
            ("Pcal", (n + 1) ** 2, 1)]
+        + ([("Mix", n * n, H)] if mixes(n) else [])
     )
     v = ca.SX.sym("inp", inp.size)
     a = inp.symbols(v)
@@ -211,7 +236,7 @@ def bank_function(params: RobotParams, H: int) -> Compiled:
         P = ca.reshape(a["P"][:, h], NX, NX)
         xn, Pn, _F, _Q, ah = _predict_sym(
             kin, n, x, P, a["omega"], a["G"][:, h], a["O"][:, h], a["Sel"][:, h], qw,
-            a["qfloor"], a["qth"][:, h], a["dt"], cal,
+            a["qfloor"], a["qth"][:, h], a["dt"], cal, _mix_of(a, n, h),
         )
         xu, Pu, e, S, nis, ll = _update_sym(xn, Pn, a["z"], a["r2"])
         for key, val in zip(
@@ -295,12 +320,18 @@ def calibration_function(params: RobotParams) -> Compiled:
         [("X", m, 1), ("P", m * m, 1), ("omega", n, 1), ("G", n, 1), ("O", n, 1), ("qw", n, 1),
          ("qfloor", 3, 1), ("qcal", n + 1, 1), ("dt", 1, 1), ("z", 3, 1), ("r2", 3, 1),
          ("learn", n + 1, 1)]
+        + ([("Mix", n * n, 1)] if mixes(n) else [])
     )
     v = ca.SX.sym("inp", inp.size)
     a = inp.symbols(v)
     x, P = a["X"], ca.reshape(a["P"], m, m)
     act = a["G"] * a["omega"] + a["O"]
+    mix = _mix_of(a, n, 0)
+    if mix is not None:
+        act = ca.mtimes(mix, act)
     qn, Jq, Ja, C = kin(x[0:3], act, x[3 : 3 + n], x[3 + n], a["dt"])
+    if mix is not None:
+        Ja = ca.mtimes(Ja, mix)
     xn = ca.vertcat(qn, x[3:])
     F = ca.vertcat(ca.horzcat(Jq, C), ca.horzcat(ca.DM.zeros(n + 1, 3), ca.DM.eye(n + 1)))
     Q = ca.diagcat(

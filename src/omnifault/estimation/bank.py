@@ -43,6 +43,13 @@ is enough (``benchmarks/fdi.py --quick``: locked-wheel delay median 0.255 s agai
 **After the first fault** (:meth:`FilterBank.rebase`, :meth:`FilterBank.follow_first`) the
 filter of every other wheel ``h`` models wheels ``j`` and ``h`` failed, wheel ``j`` at the
 decided filter's current estimate, and the nominal models of the separation follow.
+
+**More than three wheels.** A failed wheel's speed ``g omega + o`` then does not fix the twist by
+itself: the other wheels disagree with it, and a locked wheel's contact cannot slip along its
+drive direction while the working wheels share the mismatch (the rolling constraint). Every
+filter of such a base carries the wheel mix of its own model (:func:`omnifault.model.wheel_mix`,
+the input ``Mix``): its failed wheels held at their speeds, a free-spinning one left out. Three
+wheels need none (one failed wheel and two working ones are a square system).
 """
 
 from __future__ import annotations
@@ -52,9 +59,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from omnifault.estimation._functions import NX, bank_function
+from omnifault.estimation._functions import NX, bank_function, mixes
 from omnifault.estimation.settings import DetectorSettings
-from omnifault.model import RobotParams
+from omnifault.model import RobotParams, wheel_mix
 
 FloatArray = NDArray[np.float64]
 
@@ -120,7 +127,14 @@ class FilterBank:
         # the filters that follow the first decided wheel's estimate (all but the latched one)
         self._followers = slice(1, B)
         self.latched_slot: int | None = B if s.allow_recovery else None
-        B = self.B = B + 1 if self.latched_slot is not None else B
+        B = B + 1 if self.latched_slot is not None else B
+        # more than three wheels: after a first decision, one filter per other wheel models
+        # both free-spinning (a free wheel of four drives nothing the others do not, and shows
+        # only with a second one)
+        self.pair_slots: list[int] = (
+            list(range(B, B + n - 1)) if mixes(n) and self.free_slot is not None else []
+        )
+        B = self.B = B + len(self.pair_slots)
         self._theta_var = np.array(
             [s.gamma_prior_std**2 if s.estimate_gamma else 0.0,
              s.offset_prior_std**2 if s.estimate_offset else 0.0]
@@ -141,6 +155,12 @@ class FilterBank:
         b = compiled.bind()
         self.evaluate = b.evaluate
         inp = b.inp
+        self.params = params
+        self._Mix = inp["Mix"] if mixes(n) else None
+        self._models: list[tuple[tuple[int, ...], tuple[int, ...]]] = [((), ())] * B
+        self._first: int | None = None  # first decided wheel (1-based) while re-based
+        self._first_free = False
+        self._second_free: int | None = None  # second wheel, decided free-spinning with the first
         self.X = inp["X"]
         self.P = inp["P"].reshape(B, NX, NX)
         self._G, self._O, self._Sel, self._qth = inp["G"], inp["O"], inp["Sel"], inp["qth"]
@@ -219,7 +239,57 @@ class FilterBank:
             self._Gnom[j, j - 1] = 0.0
         self._qth[:] = 0.0
         self._qth[1:H] = self._theta_q
+        self._first, self._first_free, self._second_free = None, False, None
+        self._set_models()
         self.decide(0)
+
+    def model(self, slot: int) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """``(held, free)`` wheels (1-based) of filter ``slot``'s failed-wheel model."""
+        return self._models[slot]
+
+    def mix(self, slot: int) -> FloatArray | None:
+        """The wheel mix of filter ``slot`` (None: three wheels, or no failed wheel)."""
+        if self._Mix is None:
+            return None
+        held, free = self._models[slot]
+        return wheel_mix(self.params, held, free)
+
+    def _set_models(self, latched: tuple[tuple[int, ...], tuple[int, ...]] | None = None) -> None:
+        """Every filter's failed-wheel model from the phase (:class:`FilterBank` notes); the
+        latched filter's is given (or kept)."""
+        H, j = self.H, self._first
+        models: list[tuple[tuple[int, ...], tuple[int, ...]]] = [((), ())]
+        for h in range(1, H):
+            if j is None or h == j:
+                models.append(((), (h,)) if h == j and self._first_free else ((h,), ()))
+            elif self._first_free:
+                models.append(((h,), (j,)))
+            else:
+                models.append((tuple(sorted((j, h))), ()))
+        if self.free_slot is not None:
+            models.append(((), (j,)) if j is not None else ((), ()))
+        if self.latched_slot is not None:
+            models.append(latched if latched is not None else self._models[self.latched_slot])
+        models += [((), tuple(sorted((j, h)))) if j is not None else ((), ())
+                   for h in self.pair_wheels()]  # fmt: skip
+        h2 = self._second_free
+        if j is not None and h2 is not None:
+            models[h2] = ((), tuple(sorted((j, h2))))
+        self._write_models(models)
+
+    def pair_wheels(self) -> list[int]:
+        """The wheel (1-based) that each pair filter models free-spinning with the first decided
+        one, in the order of :attr:`pair_slots` (placeholders while no decision is in force)."""
+        j = self._first or 0
+        return [h for h in range(1, self.n + 1) if h != j][: len(self.pair_slots)]
+
+    def _write_models(self, models: list[tuple[tuple[int, ...], tuple[int, ...]]]) -> None:
+        Mix = self._Mix
+        for slot, key in enumerate(models):
+            if Mix is not None and (key != self._models[slot] or not Mix[slot].any()):
+                P = wheel_mix(self.params, *key)
+                Mix[slot] = (np.eye(self.n) if P is None else P).ravel(order="F")
+        self._models = models
 
     def set_calibration(self, scale: FloatArray, yaw_scale: float, cov: FloatArray) -> None:
         """The calibration every filter takes as known: wheel scales (n,), yaw scale, and
@@ -271,6 +341,28 @@ class FilterBank:
         P[F] = self._P0_free
         P[F, :3, :3] = P[ref, :3, :3]
 
+    def restart_pairs(self, slots: list[int], ref: int) -> None:
+        """Restart the pair filters ``slots`` at filter ``ref``'s pose and pose covariance (their
+        wheels drive nothing: no parameter)."""
+        X, P = self.X, self.P
+        for k in slots:
+            X[k, :3] = X[ref, :3]
+            X[k, 3:] = 0.0
+            P[k] = 0.0
+            P[k, :3, :3] = P[ref, :3, :3]
+
+    def pair_takes_over(self, pair_slot: int) -> int:
+        """A pair filter won: the first decided wheel and its pair wheel both spin freely. The
+        pair wheel's hypothesis filter takes the pair filter's state and model; returns that
+        slot (the wheel, 1-based)."""
+        h = self.pair_wheels()[self.pair_slots.index(pair_slot)]
+        self.X[h] = self.X[pair_slot]
+        self.P[h] = self.P[pair_slot]
+        self._qth[h] = 0.0
+        self._first_free, self._second_free = True, h
+        self._set_models()
+        return h
+
     def follow_first(self, slot: int) -> None:
         """Second-fault filters (and their nominal models) take the first decided wheel at filter
         ``slot``'s current estimate."""
@@ -291,6 +383,13 @@ class FilterBank:
         self._O[L] = offset
         self._Gnom[L] = gamma
         self._Onom[L] = offset
+        if self._Mix is not None:
+            free = (self._first,) if self._first_free and self._first is not None else ()
+            held = tuple(
+                i + 1 for i in range(self.n)
+                if (gamma[i] != 1.0 or offset[i] != 0.0) and i + 1 not in free
+            )  # fmt: skip
+            self._set_models((held, free))
         X[L, :3] = X[ref, :3]
         X[L, 3:] = 0.0
         P[L] = 0.0
@@ -328,6 +427,8 @@ class FilterBank:
         f = self._followers
         Gnom[f, j] = self.X[slot, 3]
         Onom[f, j] = self.X[slot, 4]
+        self._first, self._first_free = slot, False
+        self._set_models()
 
     def start_free_filter(self, wheel_index: int) -> None:
         """The free-spinning filter models the wheel (0-based): ``g`` pinned at 0, fast offset."""
@@ -345,6 +446,8 @@ class FilterBank:
         self.X[ref] = self.X[F]
         self.P[ref] = self.P[F]
         self._qth[ref] = (0.0, self._free_q)
+        self._first_free = True
+        self._set_models()
 
     def filter_state(self, slot: int) -> tuple[FloatArray, FloatArray]:
         """Copies of the state (5,) and covariance (5, 5) of filter ``slot``."""

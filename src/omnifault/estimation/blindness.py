@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from omnifault.estimation.bound import _prediction_differences, _recursion
-from omnifault.estimation.detector import FaultDetector, Phase
+from omnifault.estimation.detector import FaultDetector
 from omnifault.estimation.history import HistoryView
 from omnifault.estimation.robust import CommandChangeNoise
 from omnifault.estimation.settings import DetectorSettings
@@ -192,7 +192,7 @@ def detector_alternatives(det: FaultDetector) -> tuple[FloatArray, FloatArray, l
     mean): every wheel while watching, every other wheel after a first decision, none once
     two are decided."""
     out = det.output()
-    if det.phase is Phase.UNCONTROLLABLE:
+    if det.phase.decided:
         return out.gamma_hat, out.offset_hat, []
     decided = out.decided_mode
     wheels = [j for j in range(1, det.n + 1) if j != decided]

@@ -122,6 +122,9 @@ class Calibration:
         self._P = inp["P"][0].reshape(self.m, self.m)
         self._omega, self._G, self._O = inp["omega"][0], inp["G"][0], inp["O"][0]
         self._qw, self._z, self._learn = inp["qw"][0], inp["z"][0], inp["learn"][0]
+        self._mix = inp["Mix"][0] if "Mix" in inp else None
+        if self._mix is not None:
+            self._mix[:] = np.eye(n).ravel(order="F")
         inp["qfloor"][0] = s.process_noise_floor**2
         inp["qcal"][0] = s.calibration_walk_std**2 * dt
         inp["dt"][0] = dt
@@ -170,10 +173,14 @@ class Calibration:
         offset: FloatArray,
         wheel_var: FloatArray,
         learn: FloatArray | None,
+        mix: FloatArray | None = None,
     ) -> None:
         """Predict with the command ``omega`` (n,) through the decided model ``gamma, offset``
         and update with ``z`` (None: predict only). ``learn`` (n+1,) masks which parameters
-        learn from this sample (None: none)."""
+        learn from this sample (None: none). ``mix`` (n, n): the decided model's wheel mix
+        (more than three wheels; None: the identity)."""
+        if self._mix is not None:
+            self._mix[:] = (np.eye(self.n) if mix is None else mix).ravel(order="F")
         self._omega[:] = omega
         self._G[:] = gamma
         self._O[:] = offset

@@ -30,8 +30,12 @@ Design
 ------
 **Phases** (:class:`Phase`). The detector first watches for one failed wheel. After the first
 fault the bank is re-based on the decided model (wheel ``j`` at its estimate) and watches every
-other wheel; a second failed wheel leaves fewer than two driven wheels for three degrees of
-freedom and is reported as ``uncontrollable`` so that the controller stops the robot. A second
+other wheel; a second failed wheel leaves three wheels with fewer than two driven wheels for
+three degrees of freedom and is reported as ``uncontrollable`` so that the controller stops the
+robot. On a base with more wheels the two failed wheels are checked with the Lie analysis
+(:func:`omnifault.model.controllable`; a wheel counts as locked unless the first was found
+free-spinning): two locked wheels of four are ``uncontrollable``, one locked and one free
+(phase ``two faults``, status ``fault``) leave a base the controller still drives. A second
 fault must hold the threshold for ``second_fault_confirm_samples`` (1 s) and its wheel must be
 off by more than a calibration error could explain: the lag of an estimated first fault after
 the commands jump, a skid, a hop of the base used to be read as a second failure within a
@@ -81,7 +85,7 @@ from omnifault.estimation.probabilities import ModeProbabilities, apply_floor, f
 from omnifault.estimation.recovery import RecoveryWatch
 from omnifault.estimation.robust import CommandChangeNoise, RobustEvidence
 from omnifault.estimation.settings import DetectorSettings
-from omnifault.model import RobotParams
+from omnifault.model import RobotParams, controllable
 from omnifault.model.validation import (
     check_dt,
     check_pose,
@@ -113,7 +117,13 @@ class Phase(Enum):
 
     WATCHING = "watching"  #: no decision: healthy against one failed wheel each
     ONE_FAULT = "one fault"  #: one wheel decided failed; every other wheel watched
+    TWO_FAULTS = "two faults"  #: a second wheel decided failed, the base still controllable
     UNCONTROLLABLE = "uncontrollable"  #: a second wheel decided failed: stop the robot
+
+    @property
+    def decided(self) -> bool:
+        """Two wheels are decided failed (no further decision is taken)."""
+        return self is Phase.TWO_FAULTS or self is Phase.UNCONTROLLABLE
 
 
 @dataclass
@@ -139,6 +149,7 @@ class FaultEstimate(NamedTuple):
     gamma: FloatArray
     offset: FloatArray
     kind: str | None
+    free: tuple[int, ...] = ()  #: decided wheels (1-based) that spin freely
 
 
 class FaultDetector:
@@ -317,6 +328,8 @@ class FaultDetector:
         self._first: FirstFault | None = None
         self._confirm = ConfirmCounter()
         self._free = FreeWheelTest()
+        self._pairs = [FreeWheelTest() for _ in self._bank.pair_slots]
+        self._second_free = False
         self._probs.reset(0)
         self._kinds.clear()
         self._watch.stop()
@@ -368,7 +381,7 @@ class FaultDetector:
         blind, frozen = freeze(r.sep[:H].tolist(), r.lsep.tolist(), ref, self.settings.freeze_kl)
         est = self._estimate
         cal.step(w, zv if used else None, est.gamma, est.offset, var,
-                 self._calibration_mask(used, blind))  # fmt: skip
+                 self._calibration_mask(used, blind), bank.mix(ref))  # fmt: skip
         if used:
             new = self._learn(r, blind, frozen)
         else:
@@ -418,7 +431,7 @@ class FaultDetector:
             return self._mask_all
         mask = self._mask_all.copy()
         mask[first.slot - 1] = 0.0
-        if self._phase is Phase.UNCONTROLLABLE:
+        if self._phase.decided:
             mask[self._ref - 1] = 0.0
         return mask
 
@@ -431,6 +444,9 @@ class FaultDetector:
         first = self._first
         if self._free.dormant and first is not None:
             bank.restart_free(ref, first.slot - 1, w[first.slot - 1])
+        dormant_pairs = [k for k, t in zip(bank.pair_slots, self._pairs, strict=True) if t.dormant]
+        if dormant_pairs:
+            bank.restart_pairs(dormant_pairs, ref)
         if self._phase is Phase.ONE_FAULT and first is not None:
             bank.follow_first(first.slot)
             if self._watch.dormant and bank.latched_slot is not None:
@@ -448,6 +464,12 @@ class FaultDetector:
         kl_min = self.settings.freeze_kl
         if F is not None and self._free.active and not at_rest and r.sep[F] >= kl_min:
             self._free.accumulate(ll[F], ll[ref])
+        # a pair must beat the decided model and the second-fault model of its wheel (both
+        # wheels held at their estimates, as two locked ones would be)
+        pair_wheels = self._bank.pair_wheels()
+        for k, test, h in zip(self._bank.pair_slots, self._pairs, pair_wheels, strict=True):
+            if test.active and not at_rest and r.sep[k] >= kl_min:
+                test.accumulate(ll[k], max(ll[ref], ll[h]))
         L = self._bank.latched_slot
         if L is not None and self._watch.active and not at_rest:
             # evidence counts only while the wheel turns at its command; a sample where it does
@@ -457,6 +479,8 @@ class FaultDetector:
         if self._free.active:
             # after the decision: a second fault ends the test
             self._test_free()
+        if self._phase is Phase.ONE_FAULT:
+            new = self._test_pairs() or new
         return new
 
     def _decide(self) -> bool:
@@ -472,7 +496,7 @@ class FaultDetector:
         ):
             self._recover()
             return False
-        if phase is Phase.UNCONTROLLABLE or (phase is Phase.ONE_FAULT and not s.watch_second_fault):
+        if phase.decided or (phase is Phase.ONE_FAULT and not s.watch_second_fault):
             return False
         skip = self._first.slot if self._first is not None else 0
         need = s.confirm_samples if skip == 0 else s.second_fault_confirm_samples
@@ -541,11 +565,69 @@ class FaultDetector:
             self._latch_first(slot)
         else:
             # the first wheel's model stays at its estimate of this moment
-            self._phase = Phase.UNCONTROLLABLE
+            self._phase = self._second_phase(self._first.slot, slot)
             j0 = self._first.slot - 1
             self._first.frozen_hat = (float(gamma[j0]), float(offset[j0]))
             self._free.stop()
             self._watch.stop()
+            self._stop_pairs()
+
+    def _stop_pairs(self) -> None:
+        for test in self._pairs:
+            test.stop()
+
+    def _test_pairs(self) -> bool:
+        """Decide whether the first decided wheel and another one both spin freely (more than
+        three wheels): the pair filter whose CUSUM against the decided filter holds the
+        decision's log-odds for ``confirm_samples`` wins, and the two wheels are the decided
+        faults (``two faults``: the base drives on). True when it decided."""
+        allowed = not self._recovery_under_test()
+        need = self.settings.confirm_samples
+        for k, test in zip(self._bank.pair_slots, self._pairs, strict=True):
+            if test.active and test.confirm(self._h, need, allowed):
+                self._latch_pair(k)
+                return True
+        return False
+
+    def _latch_pair(self, pair_slot: int) -> None:
+        first = self._first
+        assert first is not None
+        bank = self._bank
+        h = bank.pair_takes_over(pair_slot)
+        if not self._free.found:
+            self._free.found = True
+            self._kinds.set_free(self._free.cusum)
+            self._event(first.slot, "free", "kind")
+        self._free.stop()
+        self._watch.stop()
+        self._stop_pairs()
+        self._second_free = True
+        gamma, offset = self._ones.copy(), self._zeros.copy()
+        gamma[first.slot - 1] = gamma[h - 1] = 0.0
+        first.frozen_hat = (0.0, 0.0)
+        prob = float(math.exp(self._probs.log_p[h]))
+        self._decisions.append(FaultDecision(self._t, h, "free", gamma, offset, prob))
+        self._event(h, "free", "second fault")
+        self._confirm.clear()
+        self._ref = h
+        bank.decide(h)
+        self._hold_until = self._t + self.settings.calibration_hold_s
+        labels = list(self._labels)
+        labels[h] = f"wheels {min(first.slot, h)}, {max(first.slot, h)} free-spinning"
+        self._labels = tuple(labels)
+        self._phase = Phase.TWO_FAULTS if controllable(
+            self.params, (), (first.slot, h)
+        ) else Phase.UNCONTROLLABLE
+
+    def _second_phase(self, first: int, second: int) -> Phase:
+        """``two faults`` when the base stays controllable with wheels ``first`` and ``second``
+        failed (the second taken as locked, the first as free if it was found so), else
+        ``uncontrollable``."""
+        free = (first,) if self._free.found else ()
+        locked = tuple(sorted({second} | ({first} - set(free))))
+        return Phase.TWO_FAULTS if controllable(self.params, locked, free) else (
+            Phase.UNCONTROLLABLE
+        )
 
     def _event(self, wheel: int, kind: str, event: str) -> None:
         conf = self._kinds.confidence if event != "second fault" else None
@@ -575,6 +657,8 @@ class FaultDetector:
         if self._bank.free_slot is not None:
             self._bank.start_free_filter(slot - 1)
             self._free.start()
+        for test in self._pairs:
+            test.start()
 
     def _test_free(self) -> None:
         """Decide whether the decided wheel spins freely; if so its filter takes that model."""
@@ -618,19 +702,23 @@ class FaultDetector:
         gamma = self._ones.copy()
         offset = self._zeros.copy()
         j = first.slot
+        free = (j,) if self._free.found else ()
         if first.frozen_hat is not None:
             gamma[j - 1], offset[j - 1] = first.frozen_hat
+            if self._second_free:
+                gamma[self._ref - 1] = 0.0
+                return FaultEstimate(gamma, offset, "free", tuple(sorted((j, self._ref))))
             g, o, kind = self._classify(self._ref)
             gamma[self._ref - 1], offset[self._ref - 1] = g, o
-            return FaultEstimate(gamma, offset, kind)
+            return FaultEstimate(gamma, offset, kind, free)
         g, o, kind = self._classify(j, tracked=True)
         gamma[j - 1], offset[j - 1] = g, o
-        return FaultEstimate(gamma, offset, kind)
+        return FaultEstimate(gamma, offset, kind, free)
 
     def _status_now(self, blind_any: bool) -> DetectorStatus:
         if self._phase is Phase.UNCONTROLLABLE:
             return DetectorStatus.UNCONTROLLABLE
-        if self._phase is Phase.ONE_FAULT:
+        if self._phase is Phase.ONE_FAULT or self._phase is Phase.TWO_FAULTS:
             return DetectorStatus.FAULT
         if blind_any or self._probs.log_p[0] < _LOG_HALF:
             return DetectorStatus.UNDETERMINED
@@ -657,7 +745,7 @@ class FaultDetector:
             self._ref, new, updated, ll, nis, sep, lsep, E, S, frozen, est.kind,
             self._kinds.confidence if est.kind is not None else None, self._rejected_now,
             self._robust.rejected, self._robust.relocalisations, cal.scale, cal.body_scale,
-            cal.std, tuple(self._events), self._probe.copy(),
+            cal.std, tuple(self._events), self._probe.copy(), est.free,
         )
 
     def filter_state(self, slot: int) -> tuple[FloatArray, FloatArray]:

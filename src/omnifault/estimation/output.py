@@ -97,6 +97,9 @@ class DetectorOutput:
     probe : (n,)
         Command [rad/s] to add on wheels the model says do not drive, so that a wheel that
         turns again shows (zeros when there is none).
+    free_wheels : tuple of int
+        Decided wheels (1-based) found free-spinning: the controller's model leaves them out
+        instead of holding them (more than three wheels, :func:`omnifault.model.wheel_mix`).
     """
 
     t: float
@@ -127,3 +130,4 @@ class DetectorOutput:
     calibration_std: FloatArray = field(default_factory=lambda: np.zeros(0))
     events: tuple[DecisionEvent, ...] = ()
     probe: FloatArray = field(default_factory=lambda: np.zeros(0))
+    free_wheels: tuple[int, ...] = ()

@@ -2,10 +2,14 @@
 
 from omnifault.model.constraints import (
     constraint_projection,
+    controllable,
+    failed_wheel_mix,
     fault_sets,
     fault_twist_map,
     feasible_twists,
+    held_twist_map,
     twist_map,
+    wheel_mix,
 )
 from omnifault.model.faults import (
     Fault,
@@ -61,9 +65,12 @@ __all__ = [
     "casadi_kinematics",
     "clearance",
     "constraint_projection",
+    "controllable",
     "clearance_at",
     "fault_sets",
+    "failed_wheel_mix",
     "fault_twist_map",
+    "held_twist_map",
     "fault_vectors",
     "feasible_twists",
     "forward_kinematics",
@@ -79,6 +86,7 @@ __all__ = [
     "step_exact",
     "step_rk4",
     "twist_map",
+    "wheel_mix",
     "wheel_matrix",
     "wheel_row",
     "world_to_body",

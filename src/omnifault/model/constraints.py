@@ -27,6 +27,8 @@ paper's model; one free wheel of three is held by its drag, as if locked.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from functools import lru_cache
+from itertools import combinations
 from typing import Any, Protocol
 
 import numpy as np
@@ -112,6 +114,122 @@ def twist_map(
         JF = la.rows(J, free) @ NL
         Z = Z - NA @ la.pinv(JF @ NA) @ (JF @ Z)
     return la.set_columns(M, working, NL @ Z)
+
+
+def held_twist_map(J: FloatArray, held: Sequence[int] = (), free: Sequence[int] = ()) -> FloatArray:
+    """``M`` (3 x N) with ``xi = M a``: the twist of a base whose failed wheels hold their speeds.
+
+    The model a controller and a detector use for failed wheels of any kind (NumPy, 0-based
+    indices): the speeds ``a_h`` of the ``held`` wheels hold exactly (``J_H xi = a_H``, least
+    squares among them if they disagree), the working wheels share the remaining mismatch by
+    least squares, and a direction they leave open is set by the ``free`` wheels' drag, as in
+    :func:`twist_map`. A locked wheel is a held wheel at ``a_h = 0``: the columns of the working
+    wheels are :func:`twist_map`'s with the held wheels locked, and its own columns then multiply
+    zero. A partial or stuck wheel is held at its actual speed (its motor is stiffer than the
+    slip of the others, the assumption of the locked case carried over); the kinematic plant
+    instead lets a partial or stuck wheel slip like a working one (least squares), so the two
+    differ by design for N > 3 and the difference is an off-model test. For three wheels with one
+    held wheel the system is square and ``M`` is ``J^-1``: the paper's model.
+    """
+    J = np.asarray(J, dtype=float)
+    n = J.shape[0]
+    hd = [i for i in held]
+    working = [i for i in range(n) if i not in hd and i not in free]
+    M = np.zeros((3, n))
+    if hd:
+        JH = J[hd, :]
+        Xp = np.linalg.pinv(JH, rcond=RANK_TOL)  # particular twist of the held speeds
+        NE = NUMPY.null(JH)
+    else:
+        Xp = np.zeros((3, 0))
+        NE = np.eye(3)
+    if NE.shape[1] == 0 or not working:
+        M[:, hd] = Xp
+        return M
+    JW = J[working, :]
+    A = JW @ NE
+    G = NE @ np.linalg.pinv(A, rcond=RANK_TOL)  # xi = Xp a_H + G (a_W - J_W Xp a_H)
+    NA = NUMPY.null(A)
+    Pd = np.eye(3)
+    if NA.shape[1] and free:  # the free wheels' drag picks the open direction
+        JF = J[list(free), :]
+        D = NE @ NA
+        Pd = Pd - D @ np.linalg.pinv(JF @ D, rcond=RANK_TOL) @ JF
+    M[:, working] = Pd @ G
+    if hd:
+        M[:, hd] = Pd @ (np.eye(3) - G @ JW) @ Xp
+    return M
+
+
+@lru_cache(maxsize=256)
+def _wheel_mix(params: RobotParams, held: tuple[int, ...], free: tuple[int, ...]) -> FloatArray:
+    out = params.J @ held_twist_map(params.J, held, free)
+    out.setflags(write=False)
+    return out
+
+
+def wheel_mix(
+    params: RobotParams, held: Iterable[int] = (), free: Iterable[int] = ()
+) -> FloatArray | None:
+    """``P`` (N x N, read-only) with ``held_twist_map(J, held, free) = pinv(J) P``: the wheel
+    speeds that the least-squares model of :func:`omnifault.model.body_twist` turns into the
+    twist of the failed-wheel model (``P = J M``, exact because ``pinv(J) J = I``). ``held`` and
+    ``free`` are 1-based. None when no mixing is needed: three wheels, whose failed-wheel model
+    is the least-squares one with the failed speeds (square system), or no failed wheel.
+    """
+    hd, fr = _indices(params, held, "held"), _indices(params, free, "free")
+    if set(hd) & set(fr):
+        raise ValueError(f"a wheel cannot be held and free at once: {sorted(set(hd) & set(fr))}")
+    if params.n_wheels <= 3 or not (hd or fr):
+        return None
+    return _wheel_mix(params, hd, fr)
+
+
+def failed_wheel_mix(
+    params: RobotParams, gamma: FloatArray, offset: FloatArray, free: Iterable[int] = ()
+) -> FloatArray | None:
+    """:func:`wheel_mix` of a fault model: every wheel off its command (``gamma != 1`` or
+    ``offset != 0``) held at its speed, the ``free`` ones (1-based) left out. None for three
+    wheels and for the healthy model."""
+    if params.n_wheels <= 3:
+        return None
+    fr = tuple(sorted({int(w) for w in free}))
+    held = tuple(
+        i + 1 for i in range(params.n_wheels)
+        if (gamma[i] != 1.0 or offset[i] != 0.0) and i + 1 not in fr
+    )  # fmt: skip
+    return wheel_mix(params, held, fr)
+
+
+def controllable(
+    params: RobotParams, locked: Iterable[int] = (), free: Iterable[int] = ()
+) -> bool:
+    """The base with these failed wheels (1-based) can still reach every pose: the Lie algebra
+    of its input fields has rank 3 (numerically; :mod:`omnifault.analysis.lie` gives the exact
+    analysis, and the tests hold the two together).
+
+    The fields are ``R(phi) m_i`` with ``m_i`` the columns of :func:`fault_twist_map`; in the
+    body frame the bracket of two is ``S (m_a[2] m_b - m_b[2] m_a)`` with ``S`` the rotation by
+    90 degrees of the translation part, independent of the heading, so two layers of brackets
+    decide the rank.
+    """
+    M = fault_twist_map(params, locked, free)
+    cols = [M[:, i] for i in range(M.shape[1]) if np.linalg.norm(M[:, i]) > 0.0]
+    S = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+
+    def rank(vs: list[FloatArray]) -> int:
+        if not vs:
+            return 0
+        A = np.column_stack(vs)
+        sv = np.linalg.svd(A, compute_uv=False)
+        return int(np.sum(sv > RANK_TOL * max(float(sv[0]), 1e-300)))
+
+    fields = list(cols)
+    for _ in range(2):
+        if rank(fields) == 3:
+            return True
+        fields = fields + [S @ (a[2] * b - b[2] * a) for a, b in combinations(fields, 2)]
+    return rank(fields) == 3
 
 
 def _indices(params: RobotParams, wheels: Iterable[int], label: str) -> tuple[int, ...]:

@@ -366,9 +366,18 @@ def actual_wheel_speeds(omega: Any, gamma: Any = None, offset: Any = None) -> An
     return out
 
 
-def body_twist(params: RobotParams, omega: Any, gamma: Any = None, offset: Any = None) -> Any:
-    """Body-frame twist ``xi = r S_b^+ (gamma * omega + offset)`` = ``[vx, vy, w]``."""
+def body_twist(
+    params: RobotParams, omega: Any, gamma: Any = None, offset: Any = None, mix: Any = None
+) -> Any:
+    """Body-frame twist ``xi = r S_b^+ (gamma * omega + offset)`` = ``[vx, vy, w]``.
+
+    ``mix`` (N x N, optional) first maps the actual wheel speeds ``a`` to ``mix a``: with
+    :func:`omnifault.model.wheel_mix` this is the failed-wheel model of a base with more than
+    three wheels (a locked wheel's rolling constraint held exactly).
+    """
     w = actual_wheel_speeds(omega, gamma, offset)
+    if mix is not None:
+        w = ca.mtimes(mix, w) if _is_symbolic(w, mix) else np.asarray(mix) @ w
     return _matvec(params.wheel_radius * params.S_body_pinv, w)
 
 
@@ -463,9 +472,11 @@ def step_exact(
     dt: Any,
     gamma: Any = None,
     offset: Any = None,
+    mix: Any = None,
 ) -> Any:
-    """Exact discrete pose update with wheel speeds held constant over ``dt``."""
-    return se2_exp(q, body_twist(params, omega, gamma, offset), dt)
+    """Exact discrete pose update with wheel speeds held constant over ``dt`` (``mix``: see
+    :func:`body_twist`)."""
+    return se2_exp(q, body_twist(params, omega, gamma, offset, mix), dt)
 
 
 def step_rk4(

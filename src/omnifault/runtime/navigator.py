@@ -28,6 +28,7 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from time import perf_counter
 from typing import Literal, Protocol
 
@@ -49,6 +50,9 @@ from omnifault.model import (
     Obstacle,
     ObstacleForecast,
     RobotParams,
+    controllable,
+    failed_wheel_mix,
+    fault_sets,
     fault_vectors,
     step_exact,
 )
@@ -75,7 +79,8 @@ class Planner(Protocol):
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> None: ...
 
     def make_step(
-        self, x: ArrayLike, ref: ArrayLike, gamma: ArrayLike, offset: ArrayLike | None = None
+        self, x: ArrayLike, ref: ArrayLike, gamma: ArrayLike, offset: ArrayLike | None = None,
+        *, free: Sequence[int] = (),
     ) -> tuple[FloatArray, StepInfo]: ...
 
 
@@ -378,6 +383,9 @@ class Navigator:
         self._x = np.zeros(3) if x0 is None else np.array(x0, dtype=float)
         self._x_meas = self._x.copy()
         self._have_pose = x0 is not None
+        self._free: tuple[int, ...] = ()
+        self._case: str = "none"
+        self._case_since: float | None = None
         if self._detector is not None:
             self._detector.reset(self._x)
             self._hypotheses = self._detector.hypotheses
@@ -424,7 +432,9 @@ class Navigator:
         z = measurement_or_none(pose)
         x_est, out = self._estimate(z, elapsed)
         gamma, offset, uncontrollable = self._fault(t, out)
-        x_hat = self._ahead(x_est, gamma, offset)
+        self._note_case(t, gamma, offset, uncontrollable)
+        x_hat = self._ahead(x_est, gamma, offset, failed_wheel_mix(self.params, gamma, offset,
+                                                                   self._free))  # fmt: skip
         self._x = x_hat
         ref = self.reference
         r = ref.update(x_hat)
@@ -505,21 +515,31 @@ class Navigator:
         return np.asarray(self._out.x_hat, dtype=float), self._out
 
     def _fault(self, t: float, out: DetectorOutput | None) -> tuple[FloatArray, FloatArray, bool]:
-        """``(gamma, offset, uncontrollable)`` of the planner's model at time ``t``."""
+        """``(gamma, offset, uncontrollable)`` of the planner's model at time ``t``; the
+        free-spinning wheels of that model in ``self._free``."""
         if self.fault_model == "estimated":
             assert out is not None
+            self._free = out.free_wheels
             return out.gamma_hat, out.offset_hat, out.status == "uncontrollable"
         if self.fault_model == "true":
             faults = self.true_faults
-            gamma, offset = fault_vectors(faults.active(t), self.params.n_wheels)
-            # as the NMPC and the detector: two or more failed wheels cannot be steered
-            return gamma, offset, len(faults.failed_wheels(t)) >= 2
+            active = faults.active(t)
+            gamma, offset = fault_vectors(active, self.params.n_wheels)
+            locked, free = fault_sets(active)
+            self._free = free if self.params.n_wheels > 3 else ()
+            # as the NMPC and the detector: the failed wheels (locked unless free) must leave
+            # a controllable base (any two of three cannot be steered)
+            failed = set(faults.failed_wheels(t)) - set(self._free)
+            return gamma, offset, not _controllable(self.params, tuple(sorted(failed)), self._free)
+        self._free = ()
         return self._ones, self._zeros, False
 
-    def _ahead(self, x: FloatArray, gamma: FloatArray, offset: FloatArray) -> FloatArray:
+    def _ahead(
+        self, x: FloatArray, gamma: FloatArray, offset: FloatArray, mix: FloatArray | None
+    ) -> FloatArray:
         """The pose now, from the (late) estimate and the commands sent since."""
         for u in list(self._sent)[1:]:
-            x = step_exact(self.params, x, u, self.dt, gamma, offset)
+            x = step_exact(self.params, x, u, self.dt, gamma, offset, mix)
         return x
 
     def _solve(
@@ -529,7 +549,10 @@ class Navigator:
         deadline = deadline_s if deadline_s is not None else self.settings.deadline_s
         self._forecast = self._track_obstacles()
         t0 = perf_counter()
-        u, info = self.planner.make_step(x, r, gamma, offset)
+        if self._free:  # a planner that knows no free-spinning wheel is still called as before
+            u, info = self.planner.make_step(x, r, gamma, offset, free=self._free)
+        else:
+            u, info = self.planner.make_step(x, r, gamma, offset)
         solve_ms = (perf_counter() - t0) * 1e3
         u = np.asarray(u, dtype=float)
         p = self._plan
@@ -594,6 +617,30 @@ class Navigator:
             watchdog_stops=self._plan.counts["watchdog"], blind=self._blind,
         )  # fmt: skip
 
+    # ---------------------------------------------------------------- fault case
+    @property
+    def fault_case(self) -> str:
+        """What the planner's model says now: ``none``, ``single`` (one failed wheel),
+        ``double-controllable`` (two failed wheels that leave the base controllable: it drives
+        on) or ``double-uncontrollable`` (it is stopped)."""
+        return self._case
+
+    @property
+    def fault_case_since_s(self) -> float | None:
+        """Time [s] from which :attr:`fault_case` holds (None before the first step)."""
+        return self._case_since
+
+    def _note_case(
+        self, t: float, gamma: FloatArray, offset: FloatArray, uncontrollable: bool
+    ) -> None:
+        n = int(np.count_nonzero((gamma != 1.0) | (offset != 0.0)))
+        if uncontrollable:
+            case = "double-uncontrollable"
+        else:
+            case = ("none", "single")[n] if n < 2 else "double-controllable"
+        if case != self._case or self._case_since is None:
+            self._case, self._case_since = case, t
+
     # ---------------------------------------------------------------- blindness, self-test
     @property
     def blind_s(self) -> dict[str, float]:
@@ -638,3 +685,8 @@ class Navigator:
         z = measurement_or_none(last[0])
         self.reset(z if z is not None else pose)
         return report
+
+
+@lru_cache(maxsize=256)
+def _controllable(params: RobotParams, locked: tuple[int, ...], free: tuple[int, ...]) -> bool:
+    return controllable(params, locked, free)

@@ -262,6 +262,15 @@ class NMPCController:
         (:attr:`omnifault.runtime.Navigator.blind_s`)."""
         return {} if self._nav is None else self._nav.blind_s
 
+    @property
+    def fault_case(self) -> str | None:
+        """:attr:`omnifault.runtime.Navigator.fault_case` (None before a mission)."""
+        return None if self._nav is None else self._nav.fault_case
+
+    @property
+    def fault_case_since_s(self) -> float | None:
+        return None if self._nav is None else self._nav.fault_case_since_s
+
     # ---------------------------------------------------------------- loop
     def reset(self, mission: Mission, z0: FloatArray | None) -> None:
         self._nav = Navigator(

@@ -326,6 +326,8 @@ class Simulator:
             solver=solver_metrics(tr.solve_ms, tr.solver_status, tr.obstacles_considered,
                                   tr.obstacles_dropped),
             encounters=encounters or EncounterMetrics(),
+            fault_case=getattr(ctrl, "fault_case", None),
+            stop_after_decision_s=_stop_after_decision(ctrl, status, tr, mission),
         )  # fmt: skip
         metrics = metrics.replace(wall_time_s=time.perf_counter() - wall0)
         return SimResult(
@@ -335,6 +337,22 @@ class Simulator:
             scenario=sc.model_dump(mode="json"), **tr.columns(),
             contacts=list(monitor.contacts) if monitor is not None else [],
         )
+
+
+def _stop_after_decision(
+    ctrl: Controller, status: str, tr: Trace, mission: Mission
+) -> float | None:
+    """Seconds from the decision that the base is uncontrollable to the zero command that ended
+    the run, plus the braking of the last command before it at the wheel-rate limit."""
+    since = getattr(ctrl, "fault_case_since_s", None)
+    if status != "uncontrollable" or getattr(ctrl, "fault_case", None) != (
+        "double-uncontrollable"
+    ) or since is None or not len(tr.t):
+        return None
+    a = mission.params.max_wheel_accel
+    last = tr.omega_cmd[-2] if len(tr.t) >= 2 else np.zeros(mission.n_wheels)
+    brake = float(np.max(np.abs(last), initial=0.0)) / a if a else 0.0
+    return round(max(0.0, float(tr.t[-1]) - since) + brake, 9)
 
 
 def _static_encounters(q: np.ndarray, mission: Mission) -> EncounterMetrics:

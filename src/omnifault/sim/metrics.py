@@ -111,6 +111,12 @@ class MissionMetrics:
     obstacle: at the step's pose with static obstacles only; with moving ones anywhere within
     the period), ``collisions_unavoidable`` those of them whose every contact was unavoidable
     (see :class:`EncounterMetrics`).
+
+    ``fault_case`` is what the controller's model said at the end: ``none``, ``single``,
+    ``double-controllable`` (two failed wheels that leave the base controllable: it drove on)
+    or ``double-uncontrollable`` (it stopped); None for a controller that does not say.
+    ``stop_after_decision_s`` (``double-uncontrollable`` only): from the decision to a zero
+    command, plus the braking time of the last command at the wheel-rate limit if there is one.
     """
 
     scenario: str
@@ -129,6 +135,8 @@ class MissionMetrics:
     detection: DetectionMetrics = field(default_factory=DetectionMetrics)
     solver: SolverMetrics = field(default_factory=SolverMetrics)
     encounters: EncounterMetrics = field(default_factory=EncounterMetrics)
+    fault_case: str | None = None
+    stop_after_decision_s: float | None = None
     wall_time_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:

@@ -1422,8 +1422,10 @@ static void write_info(double* info, int status, int it, const sqp_state_t* st) 
  *   x0    [nx]       initial state (pose, previous command)
  *   ref   [(N+1)*3]  reference poses
  *   qw    [(N+1)*3]  diagonal tracking weights per stage (stage N: terminal)
- *   gamma, offset [nu]; obs [(N+1)*3*M] per stage k = 0..N the M slots (x, y, inflated
- *                    radius) at the stage's time; obs_on [M]; fixed [nu]
+ *   gamma [nu]; offset [nu] stuck speeds, for nu > 3 followed by the wheel mix [nu*nu]
+ *                    (passed through to the model functions); obs [(N+1)*3*M] per stage
+ *                    k = 0..N the M slots (x, y, inflated radius) at the stage's time;
+ *                    obs_on [M]; fixed [nu]
  *   term  [3]        terminal set centre x, y and radius
  *   X [(N+1)*nx], U [N*nu]     in: initial guess (enum omf_warm), out: solution
  *   lam [N*ns + nt], pi [(N+1)*nx]  in: dual guess (warm), out: multipliers
