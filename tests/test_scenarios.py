@@ -20,7 +20,8 @@ from omnifault.config import (
 
 REQUIRED_BUILTINS = {
     "paper", "paper-obstacles", "healthy", "narrow-passage", "fault-while-turning",
-    "fault-before-obstacle", "partial-fault", "double-fault",
+    "fault-before-obstacle", "partial-fault", "double-fault", "omni4x-fault", "mecanum-fault",
+    "mecanum-double-free", "omni4x-double-locked",
 }
 
 

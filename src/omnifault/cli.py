@@ -218,6 +218,10 @@ BENCHMARKS: dict[str, tuple[str, str]] = {
         "active_diagnosis.py",
         "Self-test in place over a fault and plant grid; blind start of a passive mission.",
     ),
+    "four-wheels": (
+        "four_wheels.py",
+        "Four-wheel bases: every single and double fault, healthy hours, solve time vs omni3.",
+    ),
 }
 
 
