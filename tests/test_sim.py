@@ -19,7 +19,8 @@ from omnifault.viz import save_figures
 METRIC_KEYS = [
     "scenario", "seed", "controller", "status", "completed", "waypoints_reached",
     "waypoints_total", "time_to_goal_s", "tracking_rmse_m", "min_clearance_m", "collisions",
-    "collisions_unavoidable", "faults", "detection", "solver", "encounters", "wall_time_s",
+    "collisions_unavoidable", "faults", "detection", "solver", "encounters", "fault_case",
+    "stop_after_decision_s", "wall_time_s",
 ]
 ENCOUNTER_KEYS = ["moving_obstacles", "contacts", "contacts_unavoidable", "first_contact_s",
                   "min_clearance_moving_m"]
@@ -57,8 +58,6 @@ def test_builtin_scenarios_complete_or_stop_safely(sim: Simulator, name: str) ->
         assert res.t[-1] >= sc.faults[1].time
         assert np.allclose(res.omega_cmd[-1], 0.0)
     else:
-        if len(sc.faults) > 1 and "fault_case" not in m:
-            pytest.xfail("a second fault stops the robot whatever the geometry")
         assert m["status"] == "completed", m
         assert m["waypoints_reached"] == m["waypoints_total"]
     if len(sc.faults) == 1:
@@ -66,8 +65,6 @@ def test_builtin_scenarios_complete_or_stop_safely(sim: Simulator, name: str) ->
         fault = sc.faults[0]
         assert det["detected"] and det["wheel"] == fault.wheel
         assert det["false_alarms"] == 0
-        if det["kind"] != fault.kind.value and sc.robot.n_wheels > 3:
-            pytest.xfail(f"a {fault.kind.value} wheel on four wheels is read as {det['kind']}")
         assert det["kind"] == fault.kind.value
 
 
