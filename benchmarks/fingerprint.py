@@ -50,25 +50,27 @@ def _variants() -> dict[str, dict[str, Any]]:
     return out
 
 
-def _digest(res: Any) -> dict[str, str]:
+def _digest(res: Any, ignore: tuple[str, ...] = ()) -> dict[str, str]:
     df = res.to_pandas()
     df = df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
     table = df.to_csv(float_format="%.17g")  # 17 digits: every double exactly
-    metrics = json.dumps(without_timings(res.metrics), sort_keys=True)
+    m = {k: v for k, v in without_timings(res.metrics).items() if k not in ignore}
+    metrics = json.dumps(m, sort_keys=True)
     return {
         "metrics": hashlib.sha256(metrics.encode()).hexdigest(),
         "trajectory": hashlib.sha256(table.encode()).hexdigest(),
     }
 
 
-def fingerprints() -> dict[str, dict[str, str]]:
+def fingerprints(ignore: tuple[str, ...] = ()) -> dict[str, dict[str, str]]:
     sim = Simulator()
     runs: dict[str, Any] = {name: load_scenario(name) for name in list_scenarios()}
     runs.update(_variants())
     out = {}
     for name, sc in runs.items():
         for ctrl in CONTROLLERS:
-            out[f"{name}:{ctrl}"] = _digest(sim.run(sc, controller=ctrl, seed=0, bound=True))
+            res = sim.run(sc, controller=ctrl, seed=0, bound=True)
+            out[f"{name}:{ctrl}"] = _digest(res, ignore)
     return out
 
 
@@ -77,17 +79,28 @@ def main(argv: list[str] | None = None) -> int:
     group = ap.add_mutually_exclusive_group(required=True)
     group.add_argument("--out", type=Path, help="write the fingerprints to this JSON file")
     group.add_argument("--check", type=Path, help="compare with the fingerprints of this file")
+    ap.add_argument(
+        "--ignore", default="",
+        help="comma-separated top-level metrics keys left out (to check against a file "
+             "recorded before they existed)",
+    )  # fmt: skip
     args = ap.parse_args(argv)
-    now = fingerprints()
+    ignore = tuple(k for k in args.ignore.split(",") if k)
+    if ignore and args.out is not None:
+        ap.error("--ignore is for --check only")
+    now = fingerprints(ignore)
     if args.out is not None:
         args.out.write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
         print(f"{len(now)} runs recorded in {args.out}")
         return 0
     ref = json.loads(args.check.read_text())
-    bad = sorted(k for k in ref.keys() | now.keys() if ref.get(k) != now.get(k))
+    new = sorted(now.keys() - ref.keys())
+    bad = sorted(k for k in ref.keys() if ref.get(k) != now.get(k))
     for k in bad:
         print(f"differs: {k}")
-    print(f"{len(ref.keys() & now.keys()) - len(bad)} of {len(ref)} runs identical")
+    for k in new:
+        print(f"new (not in the file): {k}")
+    print(f"{len(ref) - len(bad)} of {len(ref)} runs identical")
     return 1 if bad else 0
 
 

@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/robustness_quick.py [--hours H] [--faults N] [--jams N] [--cells a,b]
-        [--workers 2] [--seed 0] [--out benchmarks/results/robustness_quick.json]
+        [--workers 2] [--seed 0] [--preset NAME] [--out benchmarks/results/robustness_quick.json]
 
 Every run is one :meth:`omnifault.sim.Simulator.run` of the fault-aware controller (the
 project's one closed loop). Cells are plant/sensor error sets: calibration (per-wheel radius,
@@ -59,11 +59,16 @@ def cells(seed: int) -> dict[str, dict[str, Any]]:
 
 
 ESTIMATOR: dict[str, Any] = {}
+#: the robot's preset (``--preset``; None: the paper's three-wheel robot as written below)
+PRESET: dict[str, Any] = {"name": None, "n": 3}
 
 
 def scenario(cell: dict[str, Any], *, duration: float, waypoints: list[list[float]],
              faults: list[dict[str, Any]], name: str) -> dict[str, Any]:
-    radius = cell.get("radius", [0.0, 0.0, 0.0])
+    n = PRESET["n"]
+    radius = list(cell.get("radius", [0.0, 0.0, 0.0]))
+    # more wheels than the cell's three errors: the fourth gets the first one's, mirrored
+    radius += [-radius[i % 3] for i in range(3, n)]
     mujoco = cell.get("plant") == "mujoco"
     plant: dict[str, Any] = {
         "type": "mujoco" if mujoco else "kinematic",
@@ -73,10 +78,14 @@ def scenario(cell: dict[str, Any], *, duration: float, waypoints: list[list[floa
     if not mujoco:
         plant["motor_tau"] = cell.get("tau", 0.0)
         plant["slip"] = {"random_pct": cell.get("slip", 0.0)}
+    robot: dict[str, Any] = (
+        {"wheel_radius": 0.05, "body_radius": 0.20, "wheel_angles_deg": [0, 120, 240],
+         "max_wheel_speed": 20.0, "footprint_radius": 0.25}
+        if PRESET["name"] is None else {"preset": PRESET["name"], "footprint_radius": 0.25}
+    )  # fmt: skip
     return {
         "name": name,
-        "robot": {"wheel_radius": 0.05, "body_radius": 0.20, "wheel_angles_deg": [0, 120, 240],
-                  "max_wheel_speed": 20.0, "footprint_radius": 0.25},
+        "robot": robot,
         "dt": 0.1,
         "duration": duration,
         "start": [0.0, 0.0, 0.0],
@@ -108,7 +117,7 @@ def jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                         "seed": int(rng.integers(2**31))})
         for i in range(args.faults if not mj else (max(1, args.faults // 2) if args.faults else 0)):
             kind = KINDS[i % len(KINDS)]
-            f: dict[str, Any] = {"wheel": int(rng.integers(1, 4)),
+            f: dict[str, Any] = {"wheel": int(rng.integers(1, PRESET["n"] + 1)),
                                  "time": round(float(rng.uniform(5.0, 35.0)), 2), "kind": kind}
             if kind == "stuck":
                 f["value"] = round(float(rng.choice([-1, 1]) * rng.uniform(1.0, 4.0)), 2)
@@ -120,7 +129,7 @@ def jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
                         "seed": int(rng.integers(2**31))})
         for i in range(args.jams if not mj else (max(1, args.jams // 2) if args.jams else 0)):
             t0 = round(float(rng.uniform(5.0, 35.0)), 2)
-            f = {"wheel": int(rng.integers(1, 4)), "time": t0, "kind": "locked",
+            f = {"wheel": int(rng.integers(1, PRESET["n"] + 1)), "time": t0, "kind": "locked",
                  "until": t0 + 1.0}
             sc = scenario(cell, duration=120.0, waypoints=PAPER_LOOP, faults=[f],
                           name=f"{name}-jam-{i}")
@@ -283,8 +292,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="benchmarks/results/robustness_quick.json")
     ap.add_argument("--estimator", default="{}", help="detector settings (JSON) for every run")
+    ap.add_argument("--preset", default=None,
+                    help="robot preset (omni4-x, mecanum4, ...; default the paper's robot)")
     args = ap.parse_args(argv)
     ESTIMATOR.update(json.loads(args.estimator))
+    if args.preset is not None:
+        from omnifault.model import PRESETS, RobotParams
+
+        if args.preset not in PRESETS:
+            ap.error(f"--preset must be one of {', '.join(PRESETS)}, got {args.preset!r}")
+        PRESET.update(name=args.preset, n=RobotParams.preset(args.preset).n_wheels)
     js = jobs(args)
     for j in js:
         j["kinematic"] = j["scenario"]["plant"]["type"] == "kinematic"
