@@ -10,7 +10,13 @@ detector. Decisions are scored by the package's scorer
 (:func:`omnifault.estimation.score_detection`); the information bound is the simulator's
 (``bound=True``). Every run is reproducible from its recorded seed.
 
-Usage: ``python benchmarks/fdi.py [--quick] [--seed N] [--out benchmarks/results/fdi.json]``
+The robot is a named geometry (``--preset``, :data:`omnifault.model.PRESETS`; ``omni3``, the
+default three-wheel base, unless told): the missions carry it, the trajectories are its wheel
+speeds and the faults cycle over its wheels.
+
+Usage: ``python benchmarks/fdi.py [--quick] [--seed N] [--preset NAME] [--out FILE]``
+(``FILE`` defaults to ``benchmarks/results/fdi.json`` for ``omni3``,
+``benchmarks/results/fdi-NAME.json`` otherwise).
 Prints the table and writes the JSON figures (including every run and its seed).
 """
 
@@ -31,7 +37,7 @@ from scripted import ScriptedController, Trajectory, default_trajectories, figur
 
 from omnifault.config import Scenario, scenario_from_dict
 from omnifault.estimation import DetectionScore, DetectorSettings, score_detection
-from omnifault.model import Fault, FaultKind, RobotParams
+from omnifault.model import PRESETS, Fault, FaultKind, RobotParams
 from omnifault.sim import SimResult, Simulator
 
 #: Commanded speed of the failed wheel at onset above which the delay targets apply [rad/s].
@@ -39,6 +45,8 @@ TARGET_WHEEL_SPEED = 2.0
 DT = 0.1
 POSE_STD = 0.01
 WHEEL_STD = 0.05
+#: The robot when none is named: the paper's three-wheel base, ``RobotParams()``.
+DEFAULT_PRESET = "omni3"
 
 _SIM = Simulator()
 
@@ -51,10 +59,11 @@ def fdi_scenario(
     settings: DetectorSettings,
     mismatch_pct: tuple[float, float] = (0.0, 0.0),
     dt: float = DT,
+    preset: str = DEFAULT_PRESET,
 ) -> Scenario:
-    """A mission of ``steps`` control periods: kinematic plant with ``fault``, the benchmark's
-    noise, the detector ``settings``; the plant's wheel and body radii off from the model by
-    ``mismatch_pct`` [%]."""
+    """A mission of ``steps`` control periods of the robot ``preset``: kinematic plant with
+    ``fault``, the benchmark's noise, the detector ``settings``; the plant's wheel and body radii
+    off from the model by ``mismatch_pct`` [%]."""
     faults = [] if fault is None else [{
         "wheel": fault.wheel, "time": fault.time, "kind": fault.kind.value,
         "value": fault.value, "gamma": fault.gamma,
@@ -65,6 +74,7 @@ def fdi_scenario(
         "duration": steps * dt,
         "start": [0.0, 0.0, 0.0],
         "waypoints": [[0.0, 0.0]],
+        "robot": {"preset": preset},
         "faults": faults,
         "noise": {"pose_std": [POSE_STD] * 3, "wheel_std": WHEEL_STD, "seed": int(seed)},
         "estimator": settings.model_dump(mode="json"),
@@ -102,7 +112,7 @@ class RunResult:
 
 
 def run_once(
-    params: RobotParams,
+    preset: str,
     traj: Trajectory,
     duration: float,
     fault: Fault | None,
@@ -112,11 +122,11 @@ def run_once(
     bound: bool = True,
     mismatch_pct: tuple[float, float] = (0.0, 0.0),
 ) -> RunResult:
-    """One mission on a scripted trajectory, its decisions scored against ``fault``
-    (``bound``: also the information bound, for a locked wheel)."""
+    """One mission of the robot ``preset`` on a scripted trajectory, its decisions scored
+    against ``fault`` (``bound``: also the information bound, for a locked wheel)."""
     K = int(round(duration / dt))
-    ctrl = ScriptedController(traj.for_robot(params), name=traj.name)
-    sc = fdi_scenario(K, fault, seed, settings, mismatch_pct, dt)
+    sc = fdi_scenario(K, fault, seed, settings, mismatch_pct, dt, preset)
+    ctrl = ScriptedController(traj.for_robot(sc.robot_params()), name=traj.name)
     bound = bound and fault is not None and fault.kind is FaultKind.LOCKED
     res = _SIM.run(sc, controller=ctrl, bound=bound, stop_at_goal=False)
     det = ctrl.detector
@@ -164,10 +174,12 @@ def mismatch_sweep(
     seed: int,
     rel_values: tuple[float, ...] = (0.0, 0.05, 0.15),
     mismatches_pct: tuple[tuple[float, float], ...] = ((1.0, 0.0), (3.0, 0.0), (3.0, -3.0)),
+    preset: str = DEFAULT_PRESET,
 ) -> list[dict[str, Any]]:
-    """False alarms and locked-wheel delays when the plant's wheel radius and body radius are off
-    from the detector's model by the given percentages, for several ``speed_error_rel``."""
-    params = RobotParams()
+    """False alarms and locked-wheel delays (each wheel of the robot ``preset`` in turn) when the
+    plant's wheel radius and body radius are off from the detector's model by the given
+    percentages, for several ``speed_error_rel``."""
+    n = RobotParams.preset(preset).n_wheels
     names = ("line 45 deg 0.5 m/s", "line 100 deg 0.2 m/s", "rotate -1 rad/s", "figure-eight",
              "stop-and-go")
     trajs = {t.name: t for t in default_trajectories()}
@@ -179,14 +191,14 @@ def mismatch_sweep(
             fa_runs, first_fa, delays, wrong = 0, [], [], 0
             for i, name in enumerate(names):
                 tr = trajs[name]
-                free = run_once(params, tr, minutes * 60.0, None, _seed(seed, i, 1), s,
+                free = run_once(preset, tr, minutes * 60.0, None, _seed(seed, i, 1), s,
                                 bound=False, mismatch_pct=mm)
                 if free.decisions:
                     fa_runs += 1
                     first_fa.append(free.decisions[0]["time_s"])
-                for w in (1, 2, 3):
+                for w in range(1, n + 1):
                     f = Fault(wheel=w, time=20.0 + 0.037 * w)
-                    r = run_once(params, tr, 28.0, f, _seed(seed, i, 2, w), s, bound=False,
+                    r = run_once(preset, tr, 28.0, f, _seed(seed, i, 2, w), s, bound=False,
                                  mismatch_pct=mm)
                     if r.wheel == w and r.false_alarms == 0:
                         delays.append(r.delay_s)
@@ -194,10 +206,12 @@ def mismatch_sweep(
                         wrong += 1
             rows.append({
                 "speed_error_rel": rel, "radius_pct": mm[0], "body_pct": mm[1],
-                "fault_free_runs": len(names), "run_minutes": minutes,
+                "fault_free_runs": len(names), "locked_runs": n * len(names),
+                "run_minutes": minutes,
                 "runs_with_false_alarm": fa_runs,
                 "first_false_alarm_s": float(min(first_fa)) if first_fa else None,
-                "locked_median_delay_s": float(np.median(delays)) if delays else None,
+                "locked_median_delay_s": (
+                    float(np.median(np.asarray(delays, dtype=float))) if delays else None),
                 "locked_missed_or_wrong": wrong,
             })
     return rows
@@ -209,9 +223,12 @@ def _seed(*entropy: int) -> int:
 
 
 # ------------------------------------------------------------------ design variants
-def variant_comparison(quick: bool, seed: int) -> list[dict[str, Any]]:
-    """The same locked-wheel runs and fault-free driving for a few design choices."""
-    params = RobotParams()
+def variant_comparison(
+    quick: bool, seed: int, preset: str = DEFAULT_PRESET
+) -> list[dict[str, Any]]:
+    """The same locked-wheel runs and fault-free driving of the robot ``preset`` for a few
+    design choices."""
+    n = RobotParams.preset(preset).n_wheels
     moving = [t for t in default_trajectories() if t.name != "standing still"]
     variants = {
         "default: floor 1e-6, m = 1": DetectorSettings(),
@@ -224,20 +241,20 @@ def variant_comparison(quick: bool, seed: int) -> list[dict[str, Any]]:
     n_runs = 12 if quick else 90
     free_min = 2.0 if quick else 7.5
     rng = np.random.default_rng([seed, 7])
-    jobs = [(moving[i % len(moving)], 1 + i % 3, float(rng.uniform(2, 40)),
+    jobs = [(moving[i % len(moving)], 1 + i % n, float(rng.uniform(2, 40)),
              int(rng.integers(2**31))) for i in range(n_runs)]
     rows = []
     for name, s in variants.items():
         delays, n, ok = [], 0, 0
         for tr, w, on, sd in jobs:
-            r = run_once(params, tr, on + 8.0, Fault(wheel=w, time=on), sd, s, bound=False)
+            r = run_once(preset, tr, on + 8.0, Fault(wheel=w, time=on), sd, s, bound=False)
             if (r.onset_wheel_speed or 0.0) >= TARGET_WHEEL_SPEED:
                 n += 1
                 if r.wheel == w and r.false_alarms == 0:
                     ok += 1
                     delays.append(r.delay_s)
         fa = sum(
-            run_once(params, tr, free_min * 60.0, None, 500 + i, s, bound=False).false_alarms
+            run_once(preset, tr, free_min * 60.0, None, 500 + i, s, bound=False).false_alarms
             for i, tr in enumerate(moving[:8])
         )
         rows.append({"variant": name, "target_runs": n, "correct": ok,
@@ -255,15 +272,22 @@ def _stats(v: list[float]) -> dict[str, float | None]:
             "max": float(a.max())}
 
 
-def time_bank_update(settings: DetectorSettings, steps: int) -> dict[str, Any]:
-    """Wall time of one :meth:`FaultDetector.step` (healthy + one hypothesis per wheel) on a
-    fault-free figure-eight of ``steps`` periods."""
-    params = RobotParams()
-    ctrl = ScriptedController(figure_eight().for_robot(params))
-    _SIM.run(fdi_scenario(steps, None, 0, settings), controller=ctrl, stop_at_goal=False)
+def time_bank_update(
+    settings: DetectorSettings, steps: int, preset: str = DEFAULT_PRESET
+) -> dict[str, Any]:
+    """Wall time of one :meth:`FaultDetector.step` (healthy + one hypothesis per wheel) of the
+    robot ``preset`` on a fault-free figure-eight of ``steps`` periods; ``filters`` is the
+    number of EKFs in the bank (the hypotheses and the watch filters)."""
+    sc = fdi_scenario(steps, None, 0, settings, preset=preset)
+    ctrl = ScriptedController(figure_eight().for_robot(sc.robot_params()))
+    _SIM.run(sc, controller=ctrl, stop_at_goal=False)
+    assert ctrl.detector is not None
     per = np.asarray(ctrl.step_s)
     return {
+        "preset": preset,
         "hypotheses": len(ctrl.hypotheses),
+        # no public attribute counts the bank's filters
+        "filters": int(ctrl.detector._bank.B),
         "steps": int(per.size),
         "step_median_us": float(np.median(per) * 1e6),
         "step_p95_us": float(np.percentile(per, 95) * 1e6),
@@ -276,6 +300,7 @@ def run_fdi_benchmark(
     settings: DetectorSettings | None = None,
     out: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
+    preset: str = DEFAULT_PRESET,
 ) -> dict[str, Any]:
     """Run the benchmark and return (and optionally write as JSON) its figures.
 
@@ -290,9 +315,16 @@ def run_fdi_benchmark(
         Detector settings (defaults if omitted).
     out : path, optional
         JSON file to write.
+    progress : callable, optional
+        Called with a line of progress text.
+    preset : str
+        The robot (:data:`omnifault.model.PRESETS`); faults cycle over its wheels.
     """
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {preset!r}")
     settings = settings or DetectorSettings()
-    params = RobotParams()
+    params = RobotParams.preset(preset)
+    n = params.n_wheels
     dt = DT
     say = progress or (lambda _msg: None)
     trajs = default_trajectories()
@@ -316,16 +348,16 @@ def run_fdi_benchmark(
     pool = moving + still
     for i, sd in enumerate(seeds(streams[1], n_locked)):
         traj = pool[(i // 3) % len(pool)]
-        wheel = 1 + i % 3
+        wheel = 1 + i % n
         onset = float(rng.uniform(2.0, 40.0))
         f = Fault(wheel=wheel, time=onset, kind=FaultKind.LOCKED)
-        locked.append(run_once(params, traj, onset + 10.0, f, sd, settings, dt))
+        locked.append(run_once(preset, traj, onset + 10.0, f, sd, settings, dt))
     # stuck and partial wheels
     say(f"stuck/partial runs: {2 * n_other}")
     other: list[RunResult] = []
     for i, sd in enumerate(seeds(streams[2], 2 * n_other)):
         traj = moving[i % len(moving)]
-        wheel = 1 + i % 3
+        wheel = 1 + i % n
         onset = float(rng.uniform(2.0, 40.0))
         if i < n_other:
             v = float(rng.uniform(1.5, 6.0) * rng.choice([-1.0, 1.0]))
@@ -333,7 +365,7 @@ def run_fdi_benchmark(
         else:
             f = Fault(wheel=wheel, time=onset, kind=FaultKind.PARTIAL,
                       gamma=float(rng.uniform(0.2, 0.8)))
-        other.append(run_once(params, traj, onset + 15.0, f, sd, settings, dt, bound=False))
+        other.append(run_once(preset, traj, onset + 15.0, f, sd, settings, dt, bound=False))
     # same fault at 2 s and at 40 s on constant commands
     say(f"onset 2 s vs 40 s pairs: {n_pairs}")
     const = [tr for tr in moving if tr.name.startswith(("line", "rotate"))]
@@ -341,10 +373,12 @@ def run_fdi_benchmark(
     for i, sd in enumerate(seeds(streams[3], n_pairs)):
         traj = const[i % len(const)]
         w0 = traj.commands(params, np.zeros(1, dtype=float))[0]
-        wheel = int(np.argmax(np.abs(w0))) + 1 if i % 2 else int(np.argsort(np.abs(w0))[1]) + 1
+        # the fastest wheel, or the second fastest (of three: the middle one; of four it is
+        # not a wheel that the line leaves standing)
+        wheel = int(np.argmax(np.abs(w0))) + 1 if i % 2 else int(np.argsort(np.abs(w0))[-2]) + 1
         frac = float(rng.uniform(0.0, dt))
-        a = run_once(params, traj, 12.0, Fault(wheel=wheel, time=2.0 + frac), sd, settings, dt)
-        b = run_once(params, traj, 50.0, Fault(wheel=wheel, time=40.0 + frac), sd + 1, settings,
+        a = run_once(preset, traj, 12.0, Fault(wheel=wheel, time=2.0 + frac), sd, settings, dt)
+        b = run_once(preset, traj, 50.0, Fault(wheel=wheel, time=40.0 + frac), sd + 1, settings,
                      dt)
         pairs.append((a, b))
     # the paper's plain product (no floor, fixed locked models) on the same pairs
@@ -355,24 +389,25 @@ def run_fdi_benchmark(
         traj = next(tr for tr in trajs if tr.name == a.trajectory)
         fa, fb = a.fault, b.fault
         assert fa is not None and fb is not None
-        ra = run_once(params, traj, 12.0, Fault(wheel=fa["wheel"], time=fa["time_s"]), a.seed,
+        ra = run_once(preset, traj, 12.0, Fault(wheel=fa["wheel"], time=fa["time_s"]), a.seed,
                       plain, dt, bound=False)
-        rb = run_once(params, traj, 50.0, Fault(wheel=fb["wheel"], time=fb["time_s"]), b.seed,
+        rb = run_once(preset, traj, 50.0, Fault(wheel=fb["wheel"], time=fb["time_s"]), b.seed,
                       plain, dt, bound=False)
         plain_pairs.append((ra, rb))
     # fault-free driving
     free: list[RunResult] = []
     say(f"fault-free: {len(trajs)} x {free_minutes:g} min")
     for tr, sd in zip(trajs, seeds(streams[4], len(trajs)), strict=True):
-        free.append(run_once(params, tr, free_minutes * 60.0, None, sd, settings, dt))
+        free.append(run_once(preset, tr, free_minutes * 60.0, None, sd, settings, dt))
     say("design variants")
-    variants = variant_comparison(quick, seed)
+    variants = variant_comparison(quick, seed, preset)
     say("model mismatch sweep (not a target)")
-    sweep = mismatch_sweep(settings, quick, seed)
+    sweep = mismatch_sweep(settings, quick, seed, preset=preset)
     say("bank update cost")
-    cost = time_bank_update(settings, 2000 if quick else 20000)
+    cost = time_bank_update(settings, 2000 if quick else 20000, preset)
     wall = time.perf_counter() - wall0
-    report = summarise(locked, other, pairs, plain_pairs, free, cost, dt)
+    report = {"preset": preset, "n_wheels": n}
+    report.update(summarise(locked, other, pairs, plain_pairs, free, cost, dt, n))
     report["mismatch"] = sweep
     report["variants"] = variants
     report["settings"] = settings.model_dump()
@@ -400,8 +435,9 @@ def summarise(
     free: list[RunResult],
     cost: dict[str, Any],
     dt: float,
+    n_wheels: int = 3,
 ) -> dict[str, Any]:
-    """Figures and target checks from the runs."""
+    """Figures and target checks from the runs of a robot with ``n_wheels`` wheels."""
 
     def fw(r: RunResult) -> Any:
         assert r.fault is not None
@@ -419,7 +455,7 @@ def summarise(
         if r.delay_s is not None and r.bound_s and r.wheel == fw(r)["wheel"]
     ]
     bounds = [r.bound_s for r in tgt if r.bound_s is not None]
-    conf = np.zeros((3, 4), dtype=int)  # true wheel x decided wheel (0 = none)
+    conf = np.zeros((n_wheels, n_wheels + 1), dtype=int)  # true x decided wheel (0 = none)
     for r in locked:
         conf[int(fw(r)["wheel"]) - 1, int(r.wheel or 0)] += 1
     detected = [r for r in locked if r.wheel is not None]
@@ -546,6 +582,12 @@ def format_report(rep: dict[str, Any]) -> str:
         return "-" if x is None else fmt.format(x)
 
     T = rep["targets"]
+    B = rep["bank_update"]
+    if "preset" in rep:
+        lines.append(
+            f"robot {rep['preset']} ({rep['n_wheels']} wheels); bank: {B['hypotheses']} "
+            f"hypotheses, {B['filters']} filters, update median {B['step_median_us']:.1f} us"
+        )
     lines.append(f"{'figure':<44} {'value':<28} {'target':<14} status")
     lines.append("-" * 96)
     d, ds = L["delay_s"], L["delay_samples"]
@@ -576,7 +618,9 @@ def format_report(rep: dict[str, Any]) -> str:
     row("missed, wheel slower at onset", f"{L['missed_slow_wheel']} of {L['slow_wheel_runs']}")
     row("at rest at onset: not detected within 10 s",
         f"{L['missed_at_rest']} of {L['at_rest_runs']}")
-    lines.append("confusion (rows true wheel 1-3; cols none, 1, 2, 3): "
+    n = len(L["confusion_true_x_decided"])
+    lines.append(f"confusion (rows true wheel 1-{n}; cols none, "
+                 + ", ".join(str(w) for w in range(1, n + 1)) + "): "
                  + " ".join(str(r) for r in L["confusion_true_x_decided"]))
     Fr = rep["fault_free"]
     row("fault-free hours", f(Fr["hours"], "{:.2f}"), ">= 10")
@@ -601,7 +645,6 @@ def format_report(rep: dict[str, Any]) -> str:
             row("partial: |gamma error| median, exciting", f(K["gamma_error_exciting"]["median"]))
         else:
             row("stuck: |offset error| median [rad/s]", f(K["offset_error_rad_s"]["median"]))
-    B = rep["bank_update"]
     row(f"bank update, {B['hypotheses']} hypotheses: median (p95) [us]",
         f"{B['step_median_us']:.1f} ({B['step_p95_us']:.1f})", "<= 200 us",
         T["bank_update_le_0.2ms"])
@@ -622,7 +665,7 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(
             f"model mismatch (plant r, L off; not a target): fault-free runs of "
             f"{m0['run_minutes']:g} min with a false alarm, locked-wheel median delay, "
-            "missed or wrong wheel (of 15)"
+            f"missed or wrong wheel (of {m0.get('locked_runs', 15)})"
         )
         for m in rep["mismatch"]:
             lines.append(
@@ -635,16 +678,30 @@ def format_report(rep: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def default_out(preset: str) -> str:
+    """The JSON file of a preset's run: omni3 keeps the historical name."""
+    if preset == DEFAULT_PRESET:
+        return "benchmarks/results/fdi.json"
+    return f"benchmarks/results/fdi-{preset}.json"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smoke test: a few runs only")
     ap.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
-    ap.add_argument("--out", default="benchmarks/results/fdi.json", help="JSON output file")
+    ap.add_argument("--preset", default=DEFAULT_PRESET, choices=list(PRESETS),
+                    help=f"robot geometry (default {DEFAULT_PRESET})")
+    ap.add_argument("--out", default=None,
+                    help="JSON output file (default benchmarks/results/fdi.json for omni3, "
+                         "benchmarks/results/fdi-PRESET.json otherwise)")
     args = ap.parse_args(argv)
     if args.seed < 0:
         ap.error(f"--seed must be >= 0, got {args.seed}")
+    if args.out is None:
+        args.out = default_out(args.preset)
     rep = run_fdi_benchmark(quick=args.quick, seed=args.seed, out=args.out,
-                            progress=lambda m: print(m, file=sys.stderr, flush=True))
+                            progress=lambda m: print(m, file=sys.stderr, flush=True),
+                            preset=args.preset)
     print(format_report(rep))
     print(f"wrote {args.out}")
     return 0

@@ -3,6 +3,7 @@ its runs and its report (the figures themselves are measured, not tested)."""
 
 from __future__ import annotations
 
+import json
 from types import ModuleType
 
 import numpy as np
@@ -70,7 +71,7 @@ def test_scripted_commands_drive_the_plant_period_by_period(scripted, fault):
 
 def test_rest_is_counted_and_never_alarms(fdi, scripted):
     still = next(t for t in scripted.default_trajectories() if t.name == "standing still")
-    r = fdi.run_once(P3, still, 60.0, None, 4, DetectorSettings())
+    r = fdi.run_once("omni3", still, 60.0, None, 4, DetectorSettings())
     assert r.steps == 600 and r.rest_steps == 600 and r.rest_undetermined == 600
     assert r.false_alarms == 0 and r.decisions == []
     assert r.step_us > 0
@@ -80,18 +81,18 @@ def test_runs_are_scored_and_reported(fdi, scripted):
     trajs = {t.name: t for t in scripted.default_trajectories()}
     s = DetectorSettings()
     line = trajs["line 45 deg 0.5 m/s"]
-    locked = [fdi.run_once(P3, line, 14.0, Fault(wheel=w, time=4.0 + 0.03 * w), 10 + w, s)
+    locked = [fdi.run_once("omni3", line, 14.0, Fault(wheel=w, time=4.0 + 0.03 * w), 10 + w, s)
               for w in (1, 2, 3)]
     for r, w in zip(locked, (1, 2, 3), strict=True):
         assert r.wheel == w and r.false_alarms == 0
         assert 0 < r.delay_s < 1.0 and r.bound_s is not None and r.bound_s > 0
         assert r.decisions[0]["time_s"] == pytest.approx(4.0 + 0.03 * w + r.delay_s)
         assert r.onset_wheel_speed == pytest.approx(abs(line.commands(P3, np.zeros(1))[0, w - 1]))
-    stuck = [fdi.run_once(P3, trajs["figure-eight"], 20.0,
+    stuck = [fdi.run_once("omni3", trajs["figure-eight"], 20.0,
                           Fault(wheel=2, time=5.0, kind="stuck", value=3.0), 3, s, bound=False)]
     assert stuck[0].wheel == 2 and stuck[0].bound_s is None
     assert stuck[0].offset_hat == pytest.approx(3.0, abs=0.2)
-    free = [fdi.run_once(P3, trajs["standing still"], 60.0, None, 4, s)]
+    free = [fdi.run_once("omni3", trajs["standing still"], 60.0, None, 4, s)]
     cost = {"hypotheses": 4, "steps": 10, "step_median_us": 50.0, "step_p95_us": 80.0}
     rep = fdi.summarise(locked, stuck, [(locked[0], locked[1])], [], free, cost, 0.1)
     assert rep["locked"]["confusion_true_x_decided"] == [[0, 1, 0, 0], [0, 0, 1, 0],
@@ -111,3 +112,61 @@ def test_bank_update_is_timed_on_the_public_step(fdi):
     cost = fdi.time_bank_update(DetectorSettings(), 50)
     assert cost["hypotheses"] == 4 and cost["steps"] == 50
     assert 0 < cost["step_median_us"] <= cost["step_p95_us"]
+
+
+def test_mission_carries_the_preset_robot(fdi):
+    sc = fdi.fdi_scenario(10, Fault(wheel=4, time=0.5), 1, DetectorSettings(), preset="mecanum4")
+    assert sc.robot_params() == RobotParams.preset("mecanum4")
+    assert sc.robot_params().n_wheels == 4 and sc.fault_list()[0].wheel == 4
+    # omni3 is the default robot: the three-wheel missions are the ones they always were
+    assert fdi.fdi_scenario(10, None, 1, DetectorSettings()).robot_params() == P3
+    assert fdi.default_out("omni3") == "benchmarks/results/fdi.json"
+    assert fdi.default_out("mecanum4") == "benchmarks/results/fdi-mecanum4.json"
+    with pytest.raises(ValueError, match="preset must be one of"):
+        fdi.run_fdi_benchmark(quick=True, preset="omni5")
+
+
+def test_quick_path_on_mecanum4_covers_its_four_wheels(fdi, scripted, monkeypatch, tmp_path):
+    """``--quick --preset mecanum4`` through ``main`` on four trajectories, with the variants and
+    the mismatch sweep stubbed out (they only take the preset on) and a short cost timing."""
+    keep = ("line 45 deg 0.5 m/s", "rotate -1 rad/s", "figure-eight", "standing still")
+    trajs = [t for t in scripted.default_trajectories() if t.name in keep]
+    monkeypatch.setattr(fdi, "default_trajectories", lambda: trajs)
+    seen: dict[str, str] = {}
+
+    def variants(quick: bool, seed: int, preset: str) -> list:
+        seen["variants"] = preset
+        return []
+
+    def sweep(settings: DetectorSettings, quick: bool, seed: int, preset: str) -> list:
+        seen["mismatch"] = preset
+        return []
+
+    monkeypatch.setattr(fdi, "variant_comparison", variants)
+    monkeypatch.setattr(fdi, "mismatch_sweep", sweep)
+    timer = fdi.time_bank_update
+    monkeypatch.setattr(fdi, "time_bank_update", lambda s, steps, preset: timer(s, 50, preset))
+    out = tmp_path / "fdi-mecanum4.json"
+    assert fdi.main(["--quick", "--preset", "mecanum4", "--out", str(out)]) == 0
+    assert seen == {"variants": "mecanum4", "mismatch": "mecanum4"}
+    rep = json.loads(out.read_text())
+    assert rep["preset"] == "mecanum4" and rep["n_wheels"] == 4 and rep["quick"] is True
+    # healthy + one hypothesis per wheel; the bank adds the free-spinning, the latched and one
+    # both-free filter per other wheel
+    B = rep["bank_update"]
+    assert (B["preset"], B["hypotheses"], B["filters"], B["steps"]) == ("mecanum4", 5, 10, 50)
+    runs = rep["runs"]
+    assert len(runs["locked"]) == 24 and len(runs["stuck_partial"]) == 12
+    assert sorted({r["fault"]["wheel"] for r in runs["locked"]}) == [1, 2, 3, 4]
+    assert sorted({r["fault"]["wheel"] for r in runs["stuck_partial"]}) == [1, 2, 3, 4]
+    assert [r["fault"]["wheel"] for r in runs["locked"][:8]] == [1, 2, 3, 4, 1, 2, 3, 4]
+    conf = np.array(rep["locked"]["confusion_true_x_decided"])
+    assert conf.shape == (4, 5) and conf.sum(axis=1).tolist() == [6, 6, 6, 6]
+    # every decided wheel is one of the robot's
+    for r in runs["locked"] + runs["stuck_partial"]:
+        assert r["wheel"] is None or 1 <= r["wheel"] <= 4
+    assert rep["fault_free"]["hours"] == pytest.approx(len(trajs) * 3.0 / 60.0)
+    assert set(rep["targets"]) >= {"delay_median_le_0.3s", "isolation_ge_99pct"}
+    text = fdi.format_report(rep)
+    assert "robot mecanum4 (4 wheels); bank: 5 hypotheses, 10 filters" in text
+    assert "rows true wheel 1-4; cols none, 1, 2, 3, 4" in text
