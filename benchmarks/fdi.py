@@ -347,7 +347,7 @@ def run_fdi_benchmark(
     locked: list[RunResult] = []
     pool = moving + still
     for i, sd in enumerate(seeds(streams[1], n_locked)):
-        traj = pool[(i // 3) % len(pool)]
+        traj = pool[(i // n) % len(pool)]  # each trajectory with every wheel in turn
         wheel = 1 + i % n
         onset = float(rng.uniform(2.0, 40.0))
         f = Fault(wheel=wheel, time=onset, kind=FaultKind.LOCKED)

@@ -159,7 +159,10 @@ def test_quick_path_on_mecanum4_covers_its_four_wheels(fdi, scripted, monkeypatc
     assert len(runs["locked"]) == 24 and len(runs["stuck_partial"]) == 12
     assert sorted({r["fault"]["wheel"] for r in runs["locked"]}) == [1, 2, 3, 4]
     assert sorted({r["fault"]["wheel"] for r in runs["stuck_partial"]}) == [1, 2, 3, 4]
+    # each trajectory with every wheel in turn
     assert [r["fault"]["wheel"] for r in runs["locked"][:8]] == [1, 2, 3, 4, 1, 2, 3, 4]
+    assert [r["trajectory"] for r in runs["locked"][:8]] == [trajs[0].name] * 4 + [
+        trajs[1].name] * 4
     conf = np.array(rep["locked"]["confusion_true_x_decided"])
     assert conf.shape == (4, 5) and conf.sum(axis=1).tolist() == [6, 6, 6, 6]
     # every decided wheel is one of the robot's
