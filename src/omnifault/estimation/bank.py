@@ -128,11 +128,15 @@ class FilterBank:
         self._followers = slice(1, B)
         self.latched_slot: int | None = B if s.allow_recovery else None
         B = B + 1 if self.latched_slot is not None else B
-        # more than three wheels: after a first decision, one filter per other wheel models
-        # both free-spinning (a free wheel of four drives nothing the others do not, and shows
-        # only with a second one)
+        # more than three wheels: after a first decision, two filters per other wheel model the
+        # first one free-spinning with that wheel free-spinning too, or held (a free wheel of
+        # four drives nothing the others do not, and shows only with a second failure)
         self.pair_slots: list[int] = (
-            list(range(B, B + n - 1)) if mixes(n) and self.free_slot is not None else []
+            list(range(B, B + 2 * (n - 1))) if mixes(n) and self.free_slot is not None else []
+        )
+        #: kind of the second wheel of each pair filter: "free" or "held"
+        self.pair_kinds: list[str] = (
+            ["free"] * (n - 1) + ["held"] * (n - 1) if self.pair_slots else []
         )
         B = self.B = B + len(self.pair_slots)
         self._theta_var = np.array(
@@ -160,7 +164,8 @@ class FilterBank:
         self._models: list[tuple[tuple[int, ...], tuple[int, ...]]] = [((), ())] * B
         self._first: int | None = None  # first decided wheel (1-based) while re-based
         self._first_free = False
-        self._second_free: int | None = None  # second wheel, decided free-spinning with the first
+        # second wheel decided through a pair filter (with the first free-spinning) and its kind
+        self._second: tuple[int, str] | None = None
         self.X = inp["X"]
         self.P = inp["P"].reshape(B, NX, NX)
         self._G, self._O, self._Sel, self._qth = inp["G"], inp["O"], inp["Sel"], inp["qth"]
@@ -239,7 +244,7 @@ class FilterBank:
             self._Gnom[j, j - 1] = 0.0
         self._qth[:] = 0.0
         self._qth[1:H] = self._theta_q
-        self._first, self._first_free, self._second_free = None, False, None
+        self._first, self._first_free, self._second = None, False, None
         self._set_models()
         self.decide(0)
 
@@ -270,18 +275,18 @@ class FilterBank:
             models.append(((), (j,)) if j is not None else ((), ()))
         if self.latched_slot is not None:
             models.append(latched if latched is not None else self._models[self.latched_slot])
-        models += [((), tuple(sorted((j, h)))) if j is not None else ((), ())
-                   for h in self.pair_wheels()]  # fmt: skip
-        h2 = self._second_free
-        if j is not None and h2 is not None:
-            models[h2] = ((), tuple(sorted((j, h2))))
+        for h, kind in zip(self.pair_wheels(), self.pair_kinds, strict=True):
+            models.append(_pair_model(j, h, kind) if j is not None else ((), ()))
+        if j is not None and self._second is not None:
+            models[self._second[0]] = _pair_model(j, *self._second)
         self._write_models(models)
 
     def pair_wheels(self) -> list[int]:
-        """The wheel (1-based) that each pair filter models free-spinning with the first decided
-        one, in the order of :attr:`pair_slots` (placeholders while no decision is in force)."""
+        """The second wheel (1-based) of each pair filter, in the order of :attr:`pair_slots`
+        (placeholders while no decision is in force)."""
         j = self._first or 0
-        return [h for h in range(1, self.n + 1) if h != j][: len(self.pair_slots)]
+        others = [h for h in range(1, self.n + 1) if h != j][: self.n - 1]
+        return (others * 2)[: len(self.pair_slots)]
 
     def _write_models(self, models: list[tuple[tuple[int, ...], tuple[int, ...]]]) -> None:
         Mix = self._Mix
@@ -342,24 +347,44 @@ class FilterBank:
         P[F, :3, :3] = P[ref, :3, :3]
 
     def restart_pairs(self, slots: list[int], ref: int) -> None:
-        """Restart the pair filters ``slots`` at filter ``ref``'s pose and pose covariance (their
-        wheels drive nothing: no parameter)."""
+        """Restart the pair filters ``slots`` at filter ``ref``'s pose and pose covariance; a held
+        second wheel's parameters from their prior (a free one has none)."""
         X, P = self.X, self.P
         for k in slots:
             X[k, :3] = X[ref, :3]
             X[k, 3:] = 0.0
             P[k] = 0.0
+            if self.pair_kinds[self.pair_slots.index(k)] == "held":
+                P[k, 3:, 3:] = np.diag(self._theta_var)
             P[k, :3, :3] = P[ref, :3, :3]
 
+    def _start_pairs(self) -> None:
+        """The pair filters' parameters after a first decision: a held second wheel is estimated
+        like a hypothesis (nominal model: locked), a free one has none."""
+        for k, h, kind in zip(self.pair_slots, self.pair_wheels(), self.pair_kinds, strict=True):
+            self._Sel[k] = 0.0
+            self._G[k] = 1.0
+            self._O[k] = 0.0
+            self._qth[k] = 0.0
+            if kind == "held":
+                self._Sel[k, h - 1] = 1.0
+                self._Gnom[k, h - 1] = 0.0
+                self._qth[k] = self._theta_q
+
+    def pair_of(self, pair_slot: int) -> tuple[int, str]:
+        """Second wheel (1-based) and its kind (``free`` / ``held``) of a pair filter."""
+        i = self.pair_slots.index(pair_slot)
+        return self.pair_wheels()[i], self.pair_kinds[i]
+
     def pair_takes_over(self, pair_slot: int) -> int:
-        """A pair filter won: the first decided wheel and its pair wheel both spin freely. The
-        pair wheel's hypothesis filter takes the pair filter's state and model; returns that
-        slot (the wheel, 1-based)."""
-        h = self.pair_wheels()[self.pair_slots.index(pair_slot)]
+        """A pair filter won: the first decided wheel spins freely and the pair's wheel failed
+        (free-spinning too, or held). That wheel's hypothesis filter takes the pair filter's
+        state and model; returns that slot (the wheel, 1-based)."""
+        h, kind = self.pair_of(pair_slot)
         self.X[h] = self.X[pair_slot]
         self.P[h] = self.P[pair_slot]
-        self._qth[h] = 0.0
-        self._first_free, self._second_free = True, h
+        self._qth[h] = self._qth[pair_slot]
+        self._first_free, self._second = True, (h, kind)
         self._set_models()
         return h
 
@@ -428,6 +453,7 @@ class FilterBank:
         Gnom[f, j] = self.X[slot, 3]
         Onom[f, j] = self.X[slot, 4]
         self._first, self._first_free = slot, False
+        self._start_pairs()
         self._set_models()
 
     def start_free_filter(self, wheel_index: int) -> None:
@@ -469,3 +495,8 @@ def _consecutive_runs(slots: list[int]) -> list[slice]:
         prev = h
     runs.append(slice(start, prev + 1))
     return runs
+
+
+def _pair_model(j: int, h: int, kind: str) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """``(held, free)`` of a pair filter: wheel ``j`` free-spinning, ``h`` free or held."""
+    return ((), tuple(sorted((j, h)))) if kind == "free" else ((h,), (j,))

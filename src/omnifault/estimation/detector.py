@@ -464,12 +464,17 @@ class FaultDetector:
         kl_min = self.settings.freeze_kl
         if F is not None and self._free.active and not at_rest and r.sep[F] >= kl_min:
             self._free.accumulate(ll[F], ll[ref])
-        # a pair must beat the decided model and the second-fault model of its wheel (both
-        # wheels held at their estimates, as two locked ones would be)
-        pair_wheels = self._bank.pair_wheels()
-        for k, test, h in zip(self._bank.pair_slots, self._pairs, pair_wheels, strict=True):
+        # a pair (first wheel free-spinning, its wheel free or held) must beat the decided
+        # model, the second-fault model of its wheel (both held at their estimates, as two
+        # locked ones would be) and the pair of the other kind
+        bank = self._bank
+        n1 = len(self._pairs) // 2
+        for i, (k, test, h) in enumerate(
+            zip(bank.pair_slots, self._pairs, bank.pair_wheels(), strict=True)
+        ):
             if test.active and not at_rest and r.sep[k] >= kl_min:
-                test.accumulate(ll[k], max(ll[ref], ll[h]))
+                sibling = bank.pair_slots[(i + n1) % (2 * n1)]
+                test.accumulate(ll[k], max(ll[ref], ll[h], ll[sibling]))
         L = self._bank.latched_slot
         if L is not None and self._watch.active and not at_rest:
             # evidence counts only while the wheel turns at its command; a sample where it does
@@ -563,6 +568,11 @@ class FaultDetector:
         self._hold_until = self._t + self.settings.calibration_hold_s
         if self._first is None:
             self._latch_first(slot)
+        elif (pair := self._best_pair(slot)) is not None:
+            # a pair filter explains this wheel better than both wheels held: take it
+            self._decisions.pop()
+            self._events.pop()
+            self._latch_pair(pair)
         else:
             # the first wheel's model stays at its estimate of this moment
             self._phase = self._second_phase(self._first.slot, slot)
@@ -577,23 +587,36 @@ class FaultDetector:
             test.stop()
 
     def _test_pairs(self) -> bool:
-        """Decide whether the first decided wheel and another one both spin freely (more than
-        three wheels): the pair filter whose CUSUM against the decided filter holds the
-        decision's log-odds for ``confirm_samples`` wins, and the two wheels are the decided
-        faults (``two faults``: the base drives on). True when it decided."""
+        """Decide whether the first decided wheel spins freely and another one failed too (more
+        than three wheels): a pair filter whose CUSUM against the decided filter, that wheel's
+        second-fault filter and the pair of the other kind holds the decision's log-odds for
+        ``second_fault_confirm_samples`` (the second-fault rule) wins, and the two wheels are
+        the decided faults. True when it decided."""
         allowed = not self._recovery_under_test()
-        need = self.settings.confirm_samples
+        need = self.settings.second_fault_confirm_samples
         for k, test in zip(self._bank.pair_slots, self._pairs, strict=True):
             if test.active and test.confirm(self._h, need, allowed):
                 self._latch_pair(k)
                 return True
         return False
 
+    def _best_pair(self, wheel: int) -> int | None:
+        """The pair filter of ``wheel`` with evidence over both wheels held (CUSUM above 0),
+        the larger of the two kinds; None without one."""
+        best, top = None, 0.0
+        for k, test in zip(self._bank.pair_slots, self._pairs, strict=True):
+            if test.active and self._bank.pair_of(k)[0] == wheel and test.cusum > top:
+                best, top = k, test.cusum
+        return best
+
     def _latch_pair(self, pair_slot: int) -> None:
+        """Latch a pair filter's decision: the first wheel free-spinning and the pair's wheel
+        free-spinning or held (its kind then classified from its estimate)."""
         first = self._first
         assert first is not None
         bank = self._bank
         h = bank.pair_takes_over(pair_slot)
+        second_free = bank.pair_of(pair_slot)[1] == "free"
         if not self._free.found:
             self._free.found = True
             self._kinds.set_free(self._free.cusum)
@@ -601,23 +624,34 @@ class FaultDetector:
         self._free.stop()
         self._watch.stop()
         self._stop_pairs()
-        self._second_free = True
+        self._second_free = second_free
         gamma, offset = self._ones.copy(), self._zeros.copy()
-        gamma[first.slot - 1] = gamma[h - 1] = 0.0
+        gamma[first.slot - 1] = 0.0
+        kind = "free"
+        if second_free:
+            gamma[h - 1] = 0.0
+        else:
+            g, o, kind = self._classify(h)
+            gamma[h - 1], offset[h - 1] = g, o
         first.frozen_hat = (0.0, 0.0)
         prob = float(math.exp(self._probs.log_p[h]))
-        self._decisions.append(FaultDecision(self._t, h, "free", gamma, offset, prob))
-        self._event(h, "free", "second fault")
+        self._decisions.append(FaultDecision(self._t, h, kind, gamma, offset, prob))
+        self._event(h, kind, "second fault")
         self._confirm.clear()
         self._ref = h
         bank.decide(h)
         self._hold_until = self._t + self.settings.calibration_hold_s
         labels = list(self._labels)
-        labels[h] = f"wheels {min(first.slot, h)}, {max(first.slot, h)} free-spinning"
+        labels[h] = (
+            f"wheels {min(first.slot, h)}, {max(first.slot, h)} free-spinning" if second_free
+            else f"wheel {first.slot} free-spinning, wheel {h} failed"
+        )  # fmt: skip
         self._labels = tuple(labels)
-        self._phase = Phase.TWO_FAULTS if controllable(
-            self.params, (), (first.slot, h)
-        ) else Phase.UNCONTROLLABLE
+        locked = () if second_free else (h,)
+        free = (first.slot, h) if second_free else (first.slot,)
+        self._phase = (
+            Phase.TWO_FAULTS if controllable(self.params, locked, free) else Phase.UNCONTROLLABLE
+        )
 
     def _second_phase(self, first: int, second: int) -> Phase:
         """``two faults`` when the base stays controllable with wheels ``first`` and ``second``
