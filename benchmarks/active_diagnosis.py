@@ -3,8 +3,8 @@
 Usage::
 
     python benchmarks/active_diagnosis.py [--quick] [--seeds 20] [--profiles default,fast]
-        [--mujoco-seeds 0] [--blind-seeds 10] [--repeats 5] [--skip-cost]
-        [--out benchmarks/results/active_diagnosis.json]
+        [--mujoco-seeds 0] [--blind-seeds 10] [--probe-runs 207] [--healthy-seeds 20]
+        [--repeats 5] [--skip-cost] [--out benchmarks/results/active_diagnosis.json]
 
 Every self-test is :func:`omnifault.sim.self_test` (the self-test that ``navigator:
 {self_test: true}`` runs before departure) on the scenario ``healthy`` with the fault and the
@@ -26,14 +26,25 @@ one), and the largest true displacement and heading change.
 The blind start (passive, no self-test): wheel 1 locked at t = 0 on a mission whose first leg
 runs along the body x axis, which wheel 1 (at 0 deg, driving along y) does not turn: the
 detection delay and the time the blindness measure counted wheel 1 blind before the
-decision, against the self-test's verdict before departure on the same robot. Last, what
-the blindness watch costs per control step (:func:`blindness_cost`).
+decision, against the self-test's verdict before departure on the same robot.
+
+Probing inside missions (:func:`probing_blind_start`, ``navigator: {probing: auto}`` against
+``probing: off`` on the same seed): each wheel locked, stuck or partial at t = 0 on a mission
+whose first leg runs along that wheel's axle (the leg that does not turn it; the second leg
+turns 90 deg), seeds spread over the nine cases: the diagnosis time after onset (median /
+p95), right wheel and right kind, the time spent probing and the probe's open-loop
+excursion. Its cost on healthy missions (:func:`probing_cost`): the same blind-start missions
+without a fault and the ``healthy`` scenario, with and without probing: arrival time ratio,
+false alarms, simulated hours and the largest distance of the probing run's true path from
+the passive run's. Last, what the blindness watch costs per control step
+(:func:`blindness_cost`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -160,6 +171,7 @@ def blind_start(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
         d.update(waypoints=BLIND_WAYPOINTS, start=[0.0, 0.0, 0.0], duration=40.0)
         d["faults"] = [{"wheel": 1, "time": 0.0, "kind": "locked"}]
         d["navigator"]["self_test"] = True
+        d["navigator"]["probing"] = "off"
         res = sim.run(scenario_from_dict(d), seed=seed)
         det = res.metrics.detection
         st = det.self_test or {}
@@ -178,6 +190,131 @@ def blind_start(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
         "delay_max_s": float(delays.max()) if delays.size else None,
         "blind_median_s": float(np.median(blind)) if blind.size else None,
         "self_test_right": sum(r["self_test"][:2] == ["fault", 1] for r in rows),
+        "rows": rows,
+    }
+
+
+def first_leg_along_axle(params: RobotParams, wheel: int) -> list[list[float]]:
+    """Waypoints of a blind start for ``wheel`` (1-based) from the origin at heading 0: 3 m
+    along the wheel's axle (the direction it does not turn), then 2 m at 90 deg to it."""
+    a = math.radians(params.wheel_angles_deg[wheel - 1])
+    c, s = math.cos(a), math.sin(a)
+    p1 = [3.0 * c, 3.0 * s]
+    return [[round(p1[0], 6), round(p1[1], 6)],
+            [round(p1[0] - 2.0 * s, 6), round(p1[1] + 2.0 * c, 6)]]  # fmt: skip
+
+
+def _blind_scenario(wheel: int, faults: list[dict[str, Any]], probing: str, seed: int) -> Any:
+    d = load_scenario("healthy").model_dump(mode="json")
+    params = scenario_from_dict(d).robot_params()
+    d.update(waypoints=first_leg_along_axle(params, wheel), start=[0.0, 0.0, 0.0],
+             duration=40.0, faults=faults)  # fmt: skip
+    d["noise"]["seed"] = seed
+    d["navigator"]["probing"] = probing
+    return scenario_from_dict(d)
+
+
+def _path_gap(q: np.ndarray, ref: np.ndarray) -> float:
+    """Largest distance [m] from the points ``q`` (K, 2) to the polyline ``ref`` (M, 2)."""
+    a, b = ref[:-1], ref[1:]
+    ab = b - a
+    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+    t = np.clip(((q[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
+    near = a[None] + t[..., None] * ab[None]
+    return float(np.sqrt(((q[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1).max())
+
+
+def probing_blind_start(runs: int, sim: Simulator | None = None) -> dict[str, Any]:
+    """Each wheel locked / stuck / partial at t = 0 on its blind first leg, ``runs`` runs
+    spread over the nine cases (seed = run index), each with and without probing."""
+    sim = sim or Simulator()
+    cases = [(label, faults[0]) for label, faults in fault_cases() if faults]
+    rows = []
+    for i in range(runs):
+        label, f = cases[i % len(cases)]
+        for probing in ("auto", "off"):
+            m = sim.run(_blind_scenario(f["wheel"], [f], probing, i), seed=i).metrics
+            det = m.detection
+            rows.append({
+                "seed": i, "case": label, "probing": probing, "status": m.status,
+                "wheel": det.wheel, "kind": det.kind, "delay_s": det.delay_s,
+                "right_wheel": det.wheel == f["wheel"],
+                "right_kind": det.wheel == f["wheel"] and det.kind == f["kind"],
+                "false_alarms": det.false_alarms, "probing_s": det.probing_s,
+                "excursion_m": det.probe_excursion_m, "collisions": m.collisions,
+            })
+
+    def stats(rs: list[dict[str, Any]]) -> dict[str, Any]:
+        d = np.array([r["delay_s"] if r["delay_s"] is not None else np.inf for r in rs])
+        fin = d[np.isfinite(d)]
+        return {
+            "runs": len(rs),
+            "delay_median_s": float(np.median(d)) if rs else None,
+            "delay_p95_s": float(np.percentile(d, 95)) if rs else None,
+            "undetected": int((~np.isfinite(d)).sum()),
+            "delay_max_found_s": float(fin.max()) if fin.size else None,
+            "right_wheel": float(np.mean([r["right_wheel"] for r in rs])),
+            "right_kind": float(np.mean([r["right_kind"] for r in rs])),
+            "within_1_5_s_right_kind": float(np.mean(
+                [r["right_kind"] and r["delay_s"] is not None and r["delay_s"] <= 1.5
+                 for r in rs])),  # fmt: skip
+            "probing_median_s": float(np.median([r["probing_s"] or 0.0 for r in rs])),
+            "excursion_max_m": max((r["excursion_m"] or 0.0) for r in rs),
+        }
+
+    out: dict[str, Any] = {"runs": runs, "by_case": {}, "rows": rows}
+    for probing in ("auto", "off"):
+        out[probing] = stats([r for r in rows if r["probing"] == probing])
+    for label, _ in cases:
+        out["by_case"][label] = {
+            p: stats([r for r in rows if r["case"] == label and r["probing"] == p])
+            for p in ("auto", "off")
+        }
+    return out
+
+
+def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
+    """Healthy missions with and without probing (same seed): the three blind-start missions
+    and the ``healthy`` scenario, ``seeds`` seeds each."""
+    sim = sim or Simulator()
+    rows = []
+    for seed in range(seeds):
+        missions = [(f"blind start wheel {j}",
+                     lambda p, j=j, seed=seed: _blind_scenario(j, [], p, seed))
+                    for j in (1, 2, 3)]  # fmt: skip
+
+        def healthy(p: str) -> Any:
+            d = load_scenario("healthy").model_dump(mode="json")
+            d["navigator"]["probing"] = p
+            return scenario_from_dict(d)
+
+        missions.append(("healthy", healthy))
+        for name, make in missions:
+            on, off = sim.run(make("auto"), seed=seed), sim.run(make("off"), seed=seed)
+            mo, mf = on.metrics, off.metrics
+            rows.append({
+                "seed": seed, "mission": name, "completed": [mo.completed, mf.completed],
+                "time_to_goal_s": [mo.time_to_goal_s, mf.time_to_goal_s],
+                "false_alarms": [mo.detection.false_alarms, mf.detection.false_alarms],
+                "collisions": [mo.collisions, mf.collisions],
+                "probing_s": mo.detection.probing_s,
+                "excursion_m": mo.detection.probe_excursion_m,
+                "path_gap_m": _path_gap(on.q_true[:, :2], off.q_true[:, :2]),
+                "sim_s": [float(on.t[-1]), float(off.t[-1])],
+            })
+    ratio = [r["time_to_goal_s"][0] / r["time_to_goal_s"][1] for r in rows
+             if None not in r["time_to_goal_s"]]  # fmt: skip
+    return {
+        "missions": len(rows),
+        "completed": [sum(r["completed"][i] for r in rows) for i in (0, 1)],
+        "arrival_ratio_median": float(np.median(ratio)) if ratio else None,
+        "arrival_ratio_max": float(np.max(ratio)) if ratio else None,
+        "false_alarms": [sum(r["false_alarms"][i] for r in rows) for i in (0, 1)],
+        "collisions": [sum(r["collisions"][i] for r in rows) for i in (0, 1)],
+        "sim_hours": [sum(r["sim_s"][i] for r in rows) / 3600 for i in (0, 1)],
+        "probing_median_s": float(np.median([r["probing_s"] or 0.0 for r in rows])),
+        "excursion_max_m": max((r["excursion_m"] or 0.0) for r in rows),
+        "path_gap_max_m": max(r["path_gap_m"] for r in rows),
         "rows": rows,
     }
 
@@ -234,11 +371,16 @@ def print_grid(profile: str, grid: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="3 seeds, nominal and lag, 2 blind")
+    ap.add_argument("--quick", action="store_true",
+                    help="3 seeds, nominal and lag, 2 blind, 9 probing runs, 1 healthy seed")
     ap.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
     ap.add_argument("--profiles", default="default,fast", help="default, fast (comma list)")
     ap.add_argument("--mujoco-seeds", type=int, default=0, help="seeds of the MuJoCo cells")
     ap.add_argument("--blind-seeds", type=int, default=10, help="seeds of the blind start")
+    ap.add_argument("--probe-runs", type=int, default=207,
+                    help="blind-start runs with and without probing (default 207)")
+    ap.add_argument("--healthy-seeds", type=int, default=20,
+                    help="seeds of each healthy mission with and without probing")
     ap.add_argument("--repeats", type=int, default=5, help="missions per blindness cost")
     ap.add_argument("--skip-cost", action="store_true", help="do not time the blindness watch")
     ap.add_argument("--out", default="benchmarks/results/active_diagnosis.json")
@@ -264,6 +406,32 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"isolated {blind['detected_right']}, delay median {_fmt(blind['delay_median_s'])} s "
           f"(max {_fmt(blind['delay_max_s'])}), wheel 1 blind {_fmt(blind['blind_median_s'])} s "
           f"(median); self-test before departure right {blind['self_test_right']}")  # fmt: skip
+    pb = probing_blind_start(9 if a.quick else a.probe_runs)
+    report["probing_blind_start"] = pb
+    print(f"\nprobing inside the mission, blind start, {pb['runs']} runs (each wheel locked / "
+          "stuck / partial at t = 0, first leg along its axle)")
+    print(f"{'':8s} {'delay med':>9s} {'p95':>6s} {'undet':>5s} {'wheel':>6s} {'kind':>6s} "
+          f"{'<=1.5s':>6s} {'probing':>7s} {'exc cm':>6s}")  # fmt: skip
+    for p in ("auto", "off"):
+        st = pb[p]
+        print(f"{p:8s} {st['delay_median_s']:9.2f} {st['delay_p95_s']:6.2f} "
+              f"{st['undetected']:5d} {st['right_wheel']:6.3f} {st['right_kind']:6.3f} "
+              f"{st['within_1_5_s_right_kind']:6.3f} {st['probing_median_s']:7.1f} "
+              f"{100 * st['excursion_max_m']:6.2f}")  # fmt: skip
+    for label, byp in pb["by_case"].items():
+        print(f"  {label:18s} " + "  ".join(
+            f"{p}: med {byp[p]['delay_median_s']:.2f} p95 {byp[p]['delay_p95_s']:.2f} "
+            f"kind {byp[p]['right_kind']:.2f}" for p in ("auto", "off")))  # fmt: skip
+    pc = probing_cost(1 if a.quick else a.healthy_seeds)
+    report["probing_cost"] = pc
+    print(f"healthy missions with / without probing: {pc['missions']} pairs, "
+          f"{pc['sim_hours'][0]:.2f} / {pc['sim_hours'][1]:.2f} h simulated, completed "
+          f"{pc['completed'][0]} / {pc['completed'][1]}, false alarms {pc['false_alarms'][0]} / "
+          f"{pc['false_alarms'][1]}, collisions {pc['collisions'][0]} / {pc['collisions'][1]}, "
+          f"arrival ratio median {_fmt(pc['arrival_ratio_median'], 3)} max "
+          f"{_fmt(pc['arrival_ratio_max'], 3)}, probing {pc['probing_median_s']:.1f} s (median), "
+          f"path gap max {100 * pc['path_gap_max_m']:.1f} cm, open-loop excursion max "
+          f"{100 * pc['excursion_max_m']:.1f} cm")  # fmt: skip
     if not a.skip_cost:
         cost = blindness_cost(1 if a.quick else a.repeats)
         report["blindness_cost"] = cost

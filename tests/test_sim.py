@@ -26,7 +26,7 @@ ENCOUNTER_KEYS = ["moving_obstacles", "contacts", "contacts_unavoidable", "first
                   "min_clearance_moving_m"]
 DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind",
                   "kind_confidence", "decisions", "rejected_samples", "calibration", "blind_s",
-                  "self_test"]
+                  "self_test", "probing_s", "probe_excursion_m"]
 SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks",
                "obstacles_considered_max", "obstacles_dropped_steps"]
 
@@ -143,7 +143,8 @@ def test_result_files_and_columns(sim: Simulator, tmp_path: Path) -> None:
     after = df["t"] >= onset
     assert np.all(df.loc[after, "omega_actual_3"] == 0.0)
     # the decided mode and kind: healthy before the detection, wheel 3 locked from it on
-    t_det = m["detection"]["time_s"]
+    # (the CSV's times are rounded: 3.3 there for 33 * 0.1 = 3.3000000000000003)
+    t_det = m["detection"]["time_s"] - 1e-9
     assert set(df.loc[df["t"] < t_det, "decided_mode"]) == {0}
     assert set(df.loc[df["t"] >= t_det, "decided_mode"]) == {3}
     assert set(df.loc[df["t"] >= t_det, "decided_kind"]) == {"locked"}

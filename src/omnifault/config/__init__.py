@@ -41,7 +41,7 @@ from omnifault.config.files import (
     with_overrides,
 )
 from omnifault.config.plant import MismatchConfig, MujocoSettings, PlantConfig
-from omnifault.config.runtime import NavigatorSettings, ProbeSettings
+from omnifault.config.runtime import MissionProbeSettings, NavigatorSettings, ProbeSettings
 from omnifault.config.scenario import (
     FaultConfig,
     NoiseConfig,
@@ -54,6 +54,7 @@ __all__ = [
     "MAX_FILE_BYTES",
     "FaultConfig",
     "MismatchConfig",
+    "MissionProbeSettings",
     "MujocoSettings",
     "NavigatorSettings",
     "NoiseConfig",

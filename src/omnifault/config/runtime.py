@@ -3,6 +3,8 @@ file; :class:`omnifault.runtime.Navigator`)."""
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from omnifault.config.types import Strict
@@ -35,6 +37,52 @@ class ProbeSettings(Strict):
     )
 
 
+class MissionProbeSettings(Strict):
+    """Probing inside a mission (:mod:`omnifault.runtime.mission_probe`): a zero-mean square wave
+    on a wheel the plan leaves the detector blind to, superimposed on the planned command."""
+
+    max_displacement_m: float = Field(
+        0.03, gt=0, le=1.0,
+        description="largest extra displacement the probe may give a healthy robot [m]",
+    )
+    max_heading_deg: float = Field(
+        5.0, gt=0, le=45.0,
+        description="largest extra heading change the probe may give a healthy robot [deg]",
+    )
+    margin: float = Field(
+        0.6, gt=0, le=1.0,
+        description="the amplitude uses this share of both bounds: the open-loop bound; the "
+        "planner's feedback on the displaced pose, the motor limits and calibration errors "
+        "make the closed-loop excursion larger (measured up to 1.6 times on the blind start)",
+    )
+    half_period_steps: int = Field(
+        2, ge=1, le=50, description="control periods of each half of the square wave"
+    )
+    blind_before_s: float = Field(
+        0.2, ge=0, le=60.0,
+        description="time blind to some wheel before a probing spell starts [s]",
+    )
+    max_spell_s: float = Field(
+        3.0, gt=0, le=60.0, description="longest probing spell [s]"
+    )
+    rest_s: float = Field(
+        2.0, ge=0, le=60.0,
+        description="no probing for this long after a spell ends by its evidence or its "
+        "length [s] (how often a blind wheel is checked again)",
+    )
+    resolution_gamma: float = Field(
+        0.0, ge=0, lt=1.0,
+        description="a spell ends once the commands sent in it would have shown every probed "
+        "wheel turning at this share of its command or less (0: a locked wheel) and the "
+        "healthy hypothesis is the probable one",
+    )
+    clearance_excursions: float = Field(
+        3.0, ge=0, le=100.0,
+        description="no probing closer to an obstacle's inflated boundary than this many "
+        "max_displacement_m",
+    )
+
+
 class NavigatorSettings(Strict):
     """Watchdog, stop deceleration and compute deadline of a navigator (SI units); the
     blindness watch and the self-test before departure."""
@@ -63,3 +111,9 @@ class NavigatorSettings(Strict):
         False, description="run the probing self-test in place before departure"
     )
     probe: ProbeSettings = Field(default_factory=lambda: ProbeSettings())
+    probing: Literal["auto", "off"] = Field(
+        "auto",
+        description="auto: probe a wheel the plan leaves the detector blind to "
+        "(mission_probe); off: passive detection only",
+    )
+    mission_probe: MissionProbeSettings = Field(default_factory=lambda: MissionProbeSettings())

@@ -20,6 +20,10 @@ What a robot has and a simulation hides:
   to a stop (at the robot's acceleration limit, or ``settings.stop_decel``) and the status is
   ``stopped`` until measurements come back.
 * **Changes between steps.** ``set_obstacles`` and ``set_goal``.
+
+With ``settings.probing == "auto"`` (the default) a wheel the plan leaves the detector blind to
+is probed: a small zero-mean square wave on it is added to the planned command
+(:mod:`omnifault.runtime.mission_probe`, bounds in ``settings.mission_probe``).
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from omnifault.model import (
     step_exact,
 )
 from omnifault.model.validation import check_pose, measurement_or_none
+from omnifault.runtime.mission_probe import MissionProber, ProbingRecord
 from omnifault.runtime.self_test import RobotIO, SelfTestReport, run_self_test
 
 FloatArray = NDArray[np.float64]
@@ -127,7 +132,9 @@ class NavigatorState:
     ``probabilities`` follow ``hypotheses``; ``plan`` is the predicted horizon (N+1, 3),
     ``planned`` the planned commands (N, n), ``reference`` the tracked reference (N+1, 3) - each
     None before the first solve. ``blind`` names the wheels whose failure the plan would not
-    show within ``settings.blind_window_s`` (:mod:`omnifault.estimation.blindness`).
+    show within ``settings.blind_window_s`` (:mod:`omnifault.estimation.blindness`);
+    ``probing`` says a mission probe was added to this step's command
+    (:mod:`omnifault.runtime.mission_probe`).
     """
 
     t: float
@@ -151,6 +158,7 @@ class NavigatorState:
     deadline_misses: int = 0
     watchdog_stops: int = 0
     blind: tuple[str, ...] = ()
+    probing: bool = False
 
 
 @dataclass
@@ -267,6 +275,7 @@ class Navigator:
         self.latency_steps = latency_steps
         self.hold_at_goal = hold_at_goal
         self.tolerance = tolerance
+        self.footprint_radius = footprint_radius
         self.obstacle_std = obstacle_std
         self._obstacle_z: FloatArray | None = None
         self._tracker: ObstacleTracker | None = None
@@ -277,6 +286,7 @@ class Navigator:
             FaultDetector(params, self.dt, estimator, pose_std=pose_std, wheel_std=wheel_std)
             if use_estimator else None
         )  # fmt: skip
+        self._prober = MissionProber(params, self.dt, self.settings.mission_probe)
         n = params.n_wheels
         self._ones, self._zeros, self._no_probs = np.ones(n), np.zeros(n), np.zeros(0)
         self._ref: WaypointReference | None = None
@@ -406,6 +416,8 @@ class Navigator:
         self._blind: tuple[str, ...] = ()
         self._blind_k = 0
         self._blind_s = {f"wheel {j}": 0.0 for j in range(1, self.params.n_wheels + 1)}
+        self._prober.reset()
+        self._probing = False
         self._forecast: ObstacleForecast | None = None
         self._out: DetectorOutput | None = None
         self._state: NavigatorState | None = None
@@ -440,6 +452,7 @@ class Navigator:
         r = ref.update(x_hat)
         done = ref.done
         u, solver_status, solve_ms, missed, info = self._zeros, "none", 0.0, False, None
+        self._probing = False
         if z is not None:
             self._clock.last_pose_t = t
         watchdog = (
@@ -461,9 +474,15 @@ class Navigator:
                                                                    deadline_s)  # fmt: skip
             if out is not None and self.fault_model == "estimated" and out.probe.size:
                 # the detector's probe on a wheel the model says does not drive: it shows whether
-                # the wheel turns again (a locked, stuck or free wheel ignores it); the motors'
-                # limits hold for it too
-                u = self._limited(u + out.probe)
+                # the wheel turns again (a locked, stuck or free wheel ignores it); else the
+                # mission probe on a wheel the plan leaves unseen; the motors' limits hold for
+                # both
+                planned = u
+                u = self._limited(u + out.probe + self._mission_probe(t, x_hat, out, missed,
+                                                                      done))  # fmt: skip
+                if self._probing:
+                    self._prober.sent(planned, u)
+                    self._prober.end_if_shown(t, self._detector)  # type: ignore[arg-type]
             status = "done" if done else self._status(gamma, offset)
         self._clock.started = True
         if plan and not (done and not self.hold_at_goal):
@@ -568,6 +587,44 @@ class Navigator:
         p.commands, p.position, p.info = info.planned, 0, info
         return u, info.status, solve_ms, False, info
 
+    def _mission_probe(
+        self, t: float, x: FloatArray, out: DetectorOutput, missed: bool, done: bool
+    ) -> FloatArray:
+        """The mission probe's extra command now (zeros when none): on the wheels the plan
+        leaves the detector blind to, with ``settings.probing == "auto"``, no decision in force,
+        the detector's own probe idle, a plan sent this step, the goal not reached and the
+        obstacles far enough (:mod:`omnifault.runtime.mission_probe`)."""
+        s = self.settings
+        self._probing = False
+        if s.probing == "off":
+            return self._zeros
+        blind = [int(lab.split()[1]) for lab in self._blind]
+        allowed = (
+            out.decision is None and not missed and not done and not np.any(out.probe != 0.0)
+            and self._obstacle_gap(x) > s.mission_probe.clearance_excursions
+            * s.mission_probe.max_displacement_m
+        )  # fmt: skip
+        extra = self._prober.extra(t, blind, allowed, x)
+        if extra is None:
+            return self._zeros
+        self._probing = True
+        return extra
+
+    def _obstacle_gap(self, x: FloatArray) -> float:
+        """Distance [m] from the robot at ``x`` to the nearest obstacle's boundary inflated by
+        the footprint and the planner's obstacle margin (inf without obstacles); moving ones
+        where the tracker's forecast puts them now."""
+        inflate = self.footprint_radius + self.planner.settings.obstacle_margin
+        gaps = [math.hypot(x[0] - o.x, x[1] - o.y) - o.radius - inflate
+                for o in self._obstacles if not o.moving]  # fmt: skip
+        fc = self._forecast
+        if fc is not None:
+            d = np.hypot(fc.centres[:, 0, 0] - x[0], fc.centres[:, 0, 1] - x[1])
+            gaps.extend((d - fc.radii - inflate).tolist())
+        elif any(o.moving for o in self._obstacles):
+            return -math.inf  # moving obstacles not yet tracked: do not probe
+        return min(gaps, default=math.inf)
+
     def _limited(self, u: FloatArray) -> FloatArray:
         """``u`` within the wheel-speed bound and, with an acceleration limit, within
         ``max_wheel_accel * dt`` of the last command sent."""
@@ -615,6 +672,7 @@ class Navigator:
             obstacle_forecast=self._forecast if info is not None else None,
             deadline_misses=self._plan.counts["deadline"],
             watchdog_stops=self._plan.counts["watchdog"], blind=self._blind,
+            probing=self._probing,
         )  # fmt: skip
 
     # ---------------------------------------------------------------- fault case
@@ -647,6 +705,13 @@ class Navigator:
         """Seconds of the mission so far during which each wheel's failure was out of sight:
         the plan would not have shown it within ``settings.blind_window_s``."""
         return {k: round(v, 6) for k, v in self._blind_s.items()}
+
+    @property
+    def probing(self) -> ProbingRecord:
+        """What mission probing did so far: time spent probing, spells, and the largest
+        open-loop excursion of the extra commands as sent (:mod:`.mission_probe`)."""
+        r = self._prober.record
+        return ProbingRecord(round(r.probing_s, 6), r.spells, r.excursion_m, r.heading_rad)
 
     def _watch_blindness(self, info: StepInfo | None) -> None:
         """Which wheels the plan leaves the detector blind to (:mod:`.blindness`), forecast

@@ -162,6 +162,18 @@ class BlindnessWatch(Protocol):
 
 
 @runtime_checkable
+class MissionProbing(Protocol):
+    """A controller that probes inside a mission (:mod:`omnifault.runtime.mission_probe`):
+    time spent probing [s] and the largest open-loop excursion of its extra commands [m]."""
+
+    @property
+    def probing_s(self) -> float: ...
+
+    @property
+    def probe_excursion_m(self) -> float: ...
+
+
+@runtime_checkable
 class ObstacleObserver(Protocol):
     """A controller that senses moving obstacles: the loop calls :meth:`observe_obstacles`
     in every control period before :meth:`Controller.step`, with the sensed centres of the
@@ -261,6 +273,17 @@ class NMPCController:
         """Seconds during which each wheel's failure was out of sight of the plan
         (:attr:`omnifault.runtime.Navigator.blind_s`)."""
         return {} if self._nav is None else self._nav.blind_s
+
+    @property
+    def probing_s(self) -> float:
+        """Time spent probing inside the mission [s]
+        (:attr:`omnifault.runtime.Navigator.probing`)."""
+        return 0.0 if self._nav is None else self._nav.probing.probing_s
+
+    @property
+    def probe_excursion_m(self) -> float:
+        """Largest open-loop displacement of the probe's extra commands over a spell [m]."""
+        return 0.0 if self._nav is None else self._nav.probing.excursion_m
 
     @property
     def fault_case(self) -> str | None:

@@ -33,6 +33,7 @@ from omnifault.sim.controllers import (
     CONTROLLERS,
     BlindnessWatch,
     Controller,
+    MissionProbing,
     NMPCController,
     ObstacleObserver,
     StepObserver,
@@ -421,6 +422,8 @@ def _detection(
         events=[e.to_dict() for e in det.events], rejected_samples=det.rejected_samples,
         calibration=calibration,
         blind_s=ctrl.blind_s if isinstance(ctrl, BlindnessWatch) else None, self_test=report,
+        probing_s=ctrl.probing_s if isinstance(ctrl, MissionProbing) else None,
+        probe_excursion_m=ctrl.probe_excursion_m if isinstance(ctrl, MissionProbing) else None,
     )
 
 

@@ -52,6 +52,10 @@ class DetectionMetrics:
     how long the plan left each wheel's failure out of sight (None: the controller does not
     say; :mod:`omnifault.estimation.blindness`), ``self_test`` the report of the self-test
     before departure (None when none ran; :class:`omnifault.runtime.SelfTestReport`).
+    ``probing_s`` is the time the navigator spent probing inside the mission and
+    ``probe_excursion_m`` the largest open-loop displacement of the extra commands it sent
+    over a spell, on the healthy model (None: the controller does not probe;
+    :mod:`omnifault.runtime.mission_probe`).
     """
 
     detected: bool | None = False
@@ -67,6 +71,8 @@ class DetectionMetrics:
     calibration: dict[str, Any] | None = None
     blind_s: dict[str, float] | None = None
     self_test: dict[str, Any] | None = None
+    probing_s: float | None = None
+    probe_excursion_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -264,18 +270,22 @@ def detection_metrics(
     calibration: dict[str, Any] | None = None,
     blind_s: dict[str, float] | None = None,
     self_test: dict[str, Any] | None = None,
+    probing_s: float | None = None,
+    probe_excursion_m: float | None = None,
 ) -> DetectionMetrics:
     """Score the detector's ``decisions`` against the true ``faults`` of the run.
 
     ``applicable=False`` (the oracle) reports detection as not applicable (``None``) but still
     counts false alarms; ``kind`` is the fault model the detector ended with (and
     ``kind_confidence`` its probability); ``events``, ``rejected_samples``, ``calibration``,
-    ``blind_s`` and ``self_test`` are the record, reported as they are.
+    ``blind_s``, ``self_test``, ``probing_s`` and ``probe_excursion_m`` are the record,
+    reported as they are.
     """
     score = score_detection(decisions, faults)
     record: dict[str, Any] = dict(
         decisions=list(events), rejected_samples=rejected_samples, calibration=calibration,
-        blind_s=blind_s, self_test=self_test,
+        blind_s=blind_s, self_test=self_test, probing_s=probing_s,
+        probe_excursion_m=probe_excursion_m,
     )
     if not applicable and faults:
         return DetectionMetrics(detected=None, false_alarms=score.false_alarms, **record)

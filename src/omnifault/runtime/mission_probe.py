@@ -1,0 +1,236 @@
+"""Probing inside a mission: a small square wave on a wheel the plan leaves the detector blind to.
+
+When the plan would not show wheel ``j``'s failure within the blindness window
+(:mod:`omnifault.estimation.blindness`), the navigator adds to the planned command a zero-mean
+square wave of amplitude ``a`` [rad/s] on wheel ``j`` alone (on the blind wheels in turn, one
+cycle each): ``+a`` for ``h`` control periods, ``-a`` for ``2 h``, ``+a`` for ``h`` (the
+extra heading averages zero too, so the planned motion is not turned aside on average). On a
+healthy robot wheel ``j`` alone turns the body at the twist ``c_j * a``, with ``c_j`` the
+``j``-th column of the pseudo-inverse of the wheel matrix (:func:`omnifault.model.body_twist`
+of a unit command), so over a half period the extra displacement is ``|c_j,xy| a h dt`` and
+the extra heading ``|c_j,z| a h dt`` (a body twist held for a time moves the body at most its
+speed times that time); the next one brings it back. :func:`probe_amplitude` takes the largest ``a``
+that keeps both within ``margin`` times their bounds and the wheel-speed limit. A failed wheel
+ignores the probe, a healthy one obeys it: the pose measurements tell them apart.
+
+:class:`MissionProber` holds when a spell starts and stops (blind for ``blind_before_s``,
+clear of obstacles; no longer blind, a decision, ``max_spell_s``, the goal, or enough evidence)
+and records the time spent probing and the largest open-loop displacement of the extra
+commands actually sent. Enough evidence: the divergence the spell's sent commands give between
+healthy and each probed wheel locked, with the bank's own wheel-speed variances (as the
+self-test's verdict, :mod:`omnifault.runtime.self_test`), has reached what a decision needs
+divided by ``(1 - resolution_gamma)^2`` (a partial wheel's divergence scales with ``(1 -
+gamma)^2``) while the healthy hypothesis is the probable one: then the wheel would have shown,
+and the spell ends; after ``rest_s`` a wheel still blind is checked again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from omnifault.config.runtime import MissionProbeSettings
+from omnifault.estimation import FaultDetector
+from omnifault.estimation.blindness import bank_wheel_variances, forecast_divergence
+from omnifault.model import RobotParams, body_twist, step_exact
+
+FloatArray = NDArray[np.float64]
+
+
+def wheel_column(params: RobotParams, wheel: int) -> FloatArray:
+    """Body twist ``[vx, vy, omega]`` [m/s, m/s, rad/s] of wheel ``wheel`` (1-based) turning at
+    1 rad/s while the other wheels are commanded 0 (healthy model)."""
+    if not 1 <= wheel <= params.n_wheels:
+        raise ValueError(f"wheel must be in 1..{params.n_wheels}, got {wheel}")
+    e = np.zeros(params.n_wheels)
+    e[wheel - 1] = 1.0
+    return np.asarray(body_twist(params, e), dtype=float)
+
+
+def probe_amplitude(
+    params: RobotParams, wheel: int, dt: float, settings: MissionProbeSettings | None = None
+) -> float:
+    """Largest square-wave amplitude [rad/s] on ``wheel`` (1-based) whose half period moves a
+    healthy robot at most ``margin * max_displacement_m`` and turns it at most ``margin *
+    max_heading_deg``, within the wheel-speed limit.
+
+    >>> round(probe_amplitude(RobotParams(), 1, 0.1), 3)
+    2.7
+    """
+    s = settings if settings is not None else MissionProbeSettings()
+    c = wheel_column(params, wheel)
+    hold = s.half_period_steps * dt
+    a = float(params.wheel_speed_limits[wheel - 1])
+    xy, z = math.hypot(c[0], c[1]), abs(c[2])
+    if xy > 0:
+        a = min(a, s.margin * s.max_displacement_m / (xy * hold))
+    if z > 0:
+        a = min(a, s.margin * math.radians(s.max_heading_deg) / (z * hold))
+    return a
+
+
+def half_period_excursion(
+    params: RobotParams, wheel: int, amplitude: float, dt: float, half_period_steps: int
+) -> tuple[float, float]:
+    """``(displacement [m], heading [rad])`` of a healthy robot after one half period of the
+    square wave alone (exact steps from rest at the origin)."""
+    u = np.zeros(params.n_wheels)
+    u[wheel - 1] = amplitude
+    q = np.zeros(3)
+    for _ in range(half_period_steps):
+        q = step_exact(params, q, u, dt)
+    return float(math.hypot(q[0], q[1])), float(abs(q[2]))
+
+
+def probe_sequence(
+    wheels: Sequence[int], amplitudes: Sequence[float], n_wheels: int, half_period_steps: int,
+    steps: int,
+) -> FloatArray:
+    """The extra commands (steps, n) [rad/s] of a spell from its first step: each wheel in
+    turn one cycle ``+a`` for ``half_period_steps``, ``-a`` for twice that, ``+a`` again."""
+    out = np.zeros((steps, n_wheels))
+    h = half_period_steps
+    for k in range(steps):
+        i = (k // (4 * h)) % len(wheels)
+        out[k, wheels[i] - 1] = _sign(k, h) * amplitudes[i]
+    return out
+
+
+def _sign(k: int, h: int) -> float:
+    """Sign of step ``k`` of the wave ``+h, -2h, +h``: the extra heading it gives averages
+    zero over the cycle as well as the extra wheel angle, so a probe on a moving robot does not
+    turn its planned motion aside on average."""
+    return 1.0 if (k % (4 * h)) < h or (k % (4 * h)) >= 3 * h else -1.0
+
+
+@dataclass
+class ProbingRecord:
+    """What probing did over a mission: time spent probing [s], spells started, and the largest
+    open-loop displacement [m] and heading change [rad] of the extra commands as sent (after
+    the motor limits) from a spell's start, on the healthy model."""
+
+    probing_s: float = 0.0
+    spells: int = 0
+    excursion_m: float = 0.0
+    heading_rad: float = 0.0
+
+
+class MissionProber:
+    """When to probe and with what, step by step (the navigator's part; pure state, no I/O).
+
+    Parameters
+    ----------
+    params : RobotParams
+        The robot's geometry and limits.
+    dt : float
+        Control period [s].
+    settings : MissionProbeSettings
+        Bounds, half period, blind time before a spell, longest spell, rest.
+    """
+
+    def __init__(self, params: RobotParams, dt: float, settings: MissionProbeSettings) -> None:
+        self.params, self.dt, self.settings = params, dt, settings
+        self._amplitude = [probe_amplitude(params, j, dt, settings)
+                           for j in range(1, params.n_wheels + 1)]  # fmt: skip
+        self.reset()
+
+    def reset(self) -> None:
+        self.record = ProbingRecord()
+        self._blind_for = 0.0
+        self._rest_until = -math.inf
+        self._k = -1  # step within the spell; -1: no spell
+        self._wheels: tuple[int, ...] = ()
+        self._q_sent = np.zeros(3)
+        self._q_plan = np.zeros(3)
+        self._sent: list[FloatArray] = []
+        self._poses: list[FloatArray] = []
+
+    @property
+    def active(self) -> bool:
+        """A spell is on."""
+        return self._k >= 0
+
+    def amplitude(self, wheel: int) -> float:
+        """The square wave's amplitude on ``wheel`` (1-based) [rad/s]."""
+        return self._amplitude[wheel - 1]
+
+    def extra(
+        self, t: float, blind: Sequence[int], allowed: bool, pose: FloatArray
+    ) -> FloatArray | None:
+        """The extra command (n,) [rad/s] for this step, or None (no probing now).
+
+        ``blind`` are the wheels (1-based) the plan leaves the detector blind to; ``allowed``
+        is False when probing must stop (a decision in force, the goal, an obstacle near, no
+        plan this step); ``pose`` is where the step starts (for the excursion record)."""
+        s = self.settings
+        self._blind_for = self._blind_for + self.dt if blind else 0.0
+        if self.active and (not blind or not allowed):
+            self._k = -1
+        if self.active and self._k * self.dt >= s.max_spell_s - 1e-9:
+            self._k = -1
+            self._rest_until = t + s.rest_s
+            self._blind_for = 0.0
+        if not self.active:
+            if not (allowed and blind and self._blind_for >= s.blind_before_s - 1e-9
+                    and t >= self._rest_until - 1e-9):  # fmt: skip
+                return None
+            self._k = 0
+            self._wheels = tuple(blind)
+            self.record.spells += 1
+            self._q_sent = self._q_plan = np.array(pose, dtype=float)
+            self._sent, self._poses = [], []
+        elif tuple(blind) != self._wheels and self._k % (4 * s.half_period_steps) == 0:
+            # the blind set changed: take the new one at the end of a cycle
+            self._wheels = tuple(blind)
+        wheels = self._wheels
+        h = s.half_period_steps
+        i = (self._k // (4 * h)) % len(wheels)
+        sign = _sign(self._k, h)
+        out = np.zeros(self.params.n_wheels)
+        out[wheels[i] - 1] = sign * self._amplitude[wheels[i] - 1]
+        self._poses.append(np.array(pose, dtype=float))
+        self._k += 1
+        self.record.probing_s += self.dt
+        return out
+
+    def end_if_shown(self, t: float, det: FaultDetector) -> bool:
+        """At the end of a cycle, end the spell (and rest) once its sent commands would have
+        shown every probed wheel failed (see the module notes); True if it ended."""
+        if not self.active or not self._sent or self._k % (4 * self.settings.half_period_steps):
+            return False  # checked at the end of a cycle: the wave ends at zero mean
+        out = det.output()
+        if out.probabilities.size == 0 or out.probabilities[0] < 0.5:
+            return False
+        s = self.settings
+        n = self.params.n_wheels
+        w = np.array(self._sent)
+        G = np.ones((len(self._wheels), n))
+        for i, j in enumerate(self._wheels):
+            G[i, j - 1] = 0.0
+        R = np.diag(det.pose_std**2)
+        var = bank_wheel_variances(det.settings, det.dt, det.wheel_std, w)
+        cum = forecast_divergence(
+            self.params, det.dt, R, R, w, np.array(self._poses), G, None, None, None,
+            det.wheel_std, det.settings.process_noise_floor, var,
+        )
+        if not (cum[-1] >= det.decision_log_odds / (1.0 - s.resolution_gamma) ** 2).all():
+            return False
+        self._k = -1
+        self._rest_until = t + s.rest_s
+        self._blind_for = 0.0
+        return True
+
+    def sent(self, planned: FloatArray, sent: FloatArray) -> None:
+        """The planned and the sent command of a probing step: the open-loop displacement of
+        their difference since the spell started is recorded."""
+        self._sent.append(np.array(sent, dtype=float))
+        self._q_plan = step_exact(self.params, self._q_plan, planned, self.dt)
+        self._q_sent = step_exact(self.params, self._q_sent, sent, self.dt)
+        d = self._q_sent - self._q_plan
+        r = self.record
+        r.excursion_m = max(r.excursion_m, float(math.hypot(d[0], d[1])))
+        r.heading_rad = max(r.heading_rad, abs(float(math.remainder(d[2], math.tau))))

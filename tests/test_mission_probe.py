@@ -1,0 +1,155 @@
+"""Probing inside a mission (:mod:`omnifault.runtime.mission_probe`): the amplitude keeps a
+healthy robot's extra motion within the bounds on every preset geometry; a blind-start locked
+wheel is found fast with probing and slowly without; a healthy mission with probing raises no
+alarm and arrives about when it would without."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from omnifault.config import (
+    MissionProbeSettings,
+    ScenarioError,
+    load_scenario,
+    scenario_from_dict,
+)
+from omnifault.model import RobotParams, step_exact
+from omnifault.runtime.mission_probe import (
+    half_period_excursion,
+    probe_amplitude,
+    probe_sequence,
+    wheel_column,
+)
+from omnifault.sim import Simulator
+
+PRESETS = ("omni3", "omni4-x", "mecanum4")
+
+
+def _within(params: RobotParams, dt: float, s: MissionProbeSettings) -> None:
+    """Every wheel's amplitude respects the speed limit and both bounds over a half period,
+    and one of the three limits is reached (the amplitude is the largest allowed)."""
+    for j in range(1, params.n_wheels + 1):
+        a = probe_amplitude(params, j, dt, s)
+        assert 0 < a <= params.wheel_speed_limits[j - 1] + 1e-12
+        disp, head = half_period_excursion(params, j, a, dt, s.half_period_steps)
+        D, H = s.margin * s.max_displacement_m, s.margin * math.radians(s.max_heading_deg)
+        assert disp <= D * (1 + 1e-9) and head <= H * (1 + 1e-9)
+        c = wheel_column(params, j)
+        hold = s.half_period_steps * dt
+        # the analytic excursion |c| a h dt reaches a bound (the exact step's chord is shorter)
+        tight = [math.hypot(c[0], c[1]) * a * hold / D, abs(c[2]) * a * hold / H,
+                 a / params.wheel_speed_limits[j - 1]]  # fmt: skip
+        assert max(tight) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_amplitude_respects_the_bounds_on_every_preset(name: str) -> None:
+    params = RobotParams.preset(name)
+    _within(params, 0.1, MissionProbeSettings())
+    # omni3, default bounds: the translation bound binds, margin * 3 cm / (r * 2/3 * 0.2 s)
+    if name == "omni3":
+        m = MissionProbeSettings().margin
+        assert probe_amplitude(params, 1, 0.1) == pytest.approx(m * 0.03 / (0.05 * 2 / 3 * 0.2))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.sampled_from(PRESETS),
+    st.floats(0.005, 0.2), st.floats(0.5, 20.0), st.floats(0.1, 1.0),
+    st.integers(1, 10), st.sampled_from([0.02, 0.05, 0.1]),
+)
+def test_amplitude_respects_the_bounds_over_random_settings(
+    name: str, disp: float, head: float, margin: float, h: int, dt: float
+) -> None:
+    s = MissionProbeSettings(max_displacement_m=disp, max_heading_deg=head, margin=margin,
+                             half_period_steps=h)  # fmt: skip
+    _within(RobotParams.preset(name), dt, s)
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_probe_sequence_returns_a_healthy_robot_to_its_start(name: str) -> None:
+    params = RobotParams.preset(name)
+    s = MissionProbeSettings()
+    wheels = list(range(1, params.n_wheels + 1))
+    amps = [probe_amplitude(params, j, 0.1, s) for j in wheels]
+    h = s.half_period_steps
+    U = probe_sequence(wheels, amps, params.n_wheels, h, 4 * h * len(wheels))
+    # zero mean on every wheel, and the wheel angle never beyond a * h * dt
+    assert np.allclose(U.sum(axis=0), 0.0)
+    angle = np.cumsum(U, axis=0) * 0.1
+    assert (np.abs(angle) <= np.array(amps) * h * 0.1 + 1e-12).all()
+    q = np.zeros(3)
+    peak = 0.0
+    for u in U:
+        q = step_exact(params, q, u, 0.1)
+        peak = max(peak, math.hypot(q[0], q[1]))
+    assert peak <= s.margin * s.max_displacement_m * (1 + 1e-9)
+    assert np.allclose(q, 0.0, atol=1e-12)
+
+
+def test_probing_settings_are_validated() -> None:
+    d = load_scenario("healthy").model_dump(mode="json")
+    assert d["navigator"]["probing"] == "auto"
+    for bad in ({"probing": "sometimes"}, {"mission_probe": {"max_displacement_m": -0.1}},
+                {"mission_probe": {"half_period_steps": 1.5}}, {"mission_probe": {"amp": 1}}):
+        e = dict(d, navigator=dict(d["navigator"], **bad))
+        with pytest.raises(ScenarioError) as err:
+            scenario_from_dict(e)
+        assert "\n" not in str(err.value) and "navigator" in str(err.value)
+
+
+@pytest.fixture(scope="module")
+def sim() -> Simulator:
+    return Simulator()
+
+
+def _blind_start(faults: list[dict[str, Any]], probing: str, **probe: Any) -> Any:
+    """benchmarks/active_diagnosis.py's blind start: first leg along the body x axis, which
+    wheel 1 does not turn."""
+    d = load_scenario("healthy").model_dump(mode="json")
+    d.update(waypoints=[[3.0, 0.0], [3.0, 2.0]], start=[0.0, 0.0, 0.0], duration=40.0,
+             faults=faults)  # fmt: skip
+    d["navigator"]["probing"] = probing
+    d["navigator"]["mission_probe"].update(probe)
+    return scenario_from_dict(d)
+
+
+def test_blind_start_locked_wheel_is_found_fast_with_probing(sim: Simulator) -> None:
+    f = [{"wheel": 1, "time": 0.0, "kind": "locked"}]
+    on = sim.run(_blind_start(f, "auto"), seed=0).metrics.detection
+    off = sim.run(_blind_start(f, "off"), seed=0).metrics.detection
+    assert on.wheel == off.wheel == 1 and on.kind == off.kind == "locked"
+    assert off.delay_s is not None and off.delay_s > 8.0  # found when the robot turns
+    assert on.delay_s is not None and on.delay_s < 2.5 and on.delay_s < off.delay_s / 4
+    assert off.probing_s == 0.0 and 0 < (on.probing_s or 0.0) <= on.delay_s
+    # the extra commands as sent: the analytic bound (margin * 3 cm) up to the motion they
+    # are added to
+    assert on.probe_excursion_m is not None and on.probe_excursion_m <= 0.03
+
+
+def test_healthy_mission_with_probing_no_alarm_small_delay(sim: Simulator) -> None:
+    on = sim.run(_blind_start([], "auto"), seed=1)
+    off = sim.run(_blind_start([], "off"), seed=1)
+    mo, mf = on.metrics, off.metrics
+    assert mo.completed and mf.completed
+    assert mo.detection.false_alarms == 0 and mo.detection.detected is False
+    assert (mo.detection.probing_s or 0.0) > 0.5  # it did probe the blind first leg
+    assert mo.time_to_goal_s is not None and mf.time_to_goal_s is not None
+    assert mo.time_to_goal_s <= 1.03 * mf.time_to_goal_s
+    # the probing run's true path stays within 3 cm of the passive run's
+    assert _path_gap(on.q_true[:, :2], off.q_true[:, :2]) <= 0.03
+
+
+def _path_gap(q: np.ndarray, ref: np.ndarray) -> float:
+    """Largest distance [m] from the points ``q`` (K, 2) to the polyline ``ref`` (M, 2)."""
+    a, ab = ref[:-1], np.diff(ref, axis=0)
+    L2 = np.maximum((ab**2).sum(axis=1), 1e-12)
+    t = np.clip(((q[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
+    near = a[None] + t[..., None] * ab[None]
+    return float(np.sqrt(((q[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1).max())
