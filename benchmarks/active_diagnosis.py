@@ -31,12 +31,14 @@ decision, against the self-test's verdict before departure on the same robot.
 Probing inside missions (:func:`probing_blind_start`, ``navigator: {probing: auto}`` against
 ``probing: off`` on the same seed): each wheel locked, stuck or partial at t = 0 on a mission
 whose first leg runs along that wheel's axle (the leg that does not turn it; the second leg
-turns 90 deg), seeds spread over the nine cases: the diagnosis time after onset (median /
-p95), right wheel and right kind, the time spent probing and the probe's open-loop
-excursion. Its cost on healthy missions (:func:`probing_cost`): the same blind-start missions
-without a fault and the ``healthy`` scenario, with and without probing: arrival time ratio,
-false alarms, simulated hours and the largest distance of the probing run's true path from
-the passive run's. Last, what the blindness watch costs per control step
+turns 90 deg), seeds spread over the nine cases, with the detector of each profile (``fast``:
+without the allowance for motor lag): the diagnosis time after onset (median / p95), right
+wheel and right kind, the time spent probing and the probe's open-loop excursion. Its cost
+on healthy missions (:func:`probing_cost`): the same blind-start missions without a fault and
+the ``healthy`` scenario, with and without probing: arrival time ratio, false alarms,
+simulated hours and the largest distance of the probing run's true path from the passive
+run's (beside it, the same distance between two passive runs of different seeds: the noise
+floor of that measure). Last, what the blindness watch costs per control step
 (:func:`blindness_cost`).
 """
 
@@ -204,8 +206,12 @@ def first_leg_along_axle(params: RobotParams, wheel: int) -> list[list[float]]:
             [round(p1[0] - 2.0 * s, 6), round(p1[1] + 2.0 * c, 6)]]  # fmt: skip
 
 
-def _blind_scenario(wheel: int, faults: list[dict[str, Any]], probing: str, seed: int) -> Any:
+def _blind_scenario(
+    wheel: int, faults: list[dict[str, Any]], probing: str, seed: int,
+    estimator: dict[str, Any] | None = None,
+) -> Any:
     d = load_scenario("healthy").model_dump(mode="json")
+    d["estimator"].update(estimator or {})
     params = scenario_from_dict(d).robot_params()
     d.update(waypoints=first_leg_along_axle(params, wheel), start=[0.0, 0.0, 0.0],
              duration=40.0, faults=faults)  # fmt: skip
@@ -224,16 +230,20 @@ def _path_gap(q: np.ndarray, ref: np.ndarray) -> float:
     return float(np.sqrt(((q[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1).max())
 
 
-def probing_blind_start(runs: int, sim: Simulator | None = None) -> dict[str, Any]:
+def probing_blind_start(
+    runs: int, sim: Simulator | None = None, estimator: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Each wheel locked / stuck / partial at t = 0 on its blind first leg, ``runs`` runs
-    spread over the nine cases (seed = run index), each with and without probing."""
+    spread over the nine cases (seed = run index), each with and without probing; the
+    ``estimator`` block changed by ``estimator`` (a profile's)."""
     sim = sim or Simulator()
     cases = [(label, faults[0]) for label, faults in fault_cases() if faults]
     rows = []
     for i in range(runs):
         label, f = cases[i % len(cases)]
         for probing in ("auto", "off"):
-            m = sim.run(_blind_scenario(f["wheel"], [f], probing, i), seed=i).metrics
+            sc = _blind_scenario(f["wheel"], [f], probing, i, estimator)
+            m = sim.run(sc, seed=i).metrics
             det = m.detection
             rows.append({
                 "seed": i, "case": label, "probing": probing, "status": m.status,
@@ -300,6 +310,10 @@ def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
                 "probing_s": mo.detection.probing_s,
                 "excursion_m": mo.detection.probe_excursion_m,
                 "path_gap_m": _path_gap(on.q_true[:, :2], off.q_true[:, :2]),
+                "passive_gap_m": _path_gap(
+                    off.q_true[:, :2],
+                    sim.run(make("off"), seed=seed + 10_000).q_true[:, :2],
+                ) if seed < 3 else None,
                 "sim_s": [float(on.t[-1]), float(off.t[-1])],
             })
     ratio = [r["time_to_goal_s"][0] / r["time_to_goal_s"][1] for r in rows
@@ -315,6 +329,8 @@ def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
         "probing_median_s": float(np.median([r["probing_s"] or 0.0 for r in rows])),
         "excursion_max_m": max((r["excursion_m"] or 0.0) for r in rows),
         "path_gap_max_m": max(r["path_gap_m"] for r in rows),
+        "passive_gap_max_m": max(r["passive_gap_m"] for r in rows
+                                 if r["passive_gap_m"] is not None),  # fmt: skip
         "rows": rows,
     }
 
@@ -369,6 +385,24 @@ def print_grid(profile: str, grid: dict[str, Any]) -> None:
               f"{s['heading_max_deg']:8.1f}")  # fmt: skip
 
 
+def print_probing(profile: str, pb: dict[str, Any]) -> None:
+    print(f"\nprobing inside the mission, blind start, detector of profile {profile}, "
+          f"{pb['runs']} runs (each wheel locked / stuck / partial at t = 0, first leg along "
+          "its axle)")  # fmt: skip
+    print(f"{'':8s} {'delay med':>9s} {'p95':>6s} {'undet':>5s} {'wheel':>6s} {'kind':>6s} "
+          f"{'<=1.5s':>6s} {'probing':>7s} {'exc cm':>6s}")  # fmt: skip
+    for p in ("auto", "off"):
+        st = pb[p]
+        print(f"{p:8s} {st['delay_median_s']:9.2f} {st['delay_p95_s']:6.2f} "
+              f"{st['undetected']:5d} {st['right_wheel']:6.3f} {st['right_kind']:6.3f} "
+              f"{st['within_1_5_s_right_kind']:6.3f} {st['probing_median_s']:7.1f} "
+              f"{100 * st['excursion_max_m']:6.2f}")  # fmt: skip
+    for label, byp in pb["by_case"].items():
+        print(f"  {label:18s} " + "  ".join(
+            f"{p}: med {byp[p]['delay_median_s']:.2f} p95 {byp[p]['delay_p95_s']:.2f} "
+            f"kind {byp[p]['right_kind']:.2f}" for p in ("auto", "off")))  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
@@ -406,22 +440,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"isolated {blind['detected_right']}, delay median {_fmt(blind['delay_median_s'])} s "
           f"(max {_fmt(blind['delay_max_s'])}), wheel 1 blind {_fmt(blind['blind_median_s'])} s "
           f"(median); self-test before departure right {blind['self_test_right']}")  # fmt: skip
-    pb = probing_blind_start(9 if a.quick else a.probe_runs)
-    report["probing_blind_start"] = pb
-    print(f"\nprobing inside the mission, blind start, {pb['runs']} runs (each wheel locked / "
-          "stuck / partial at t = 0, first leg along its axle)")
-    print(f"{'':8s} {'delay med':>9s} {'p95':>6s} {'undet':>5s} {'wheel':>6s} {'kind':>6s} "
-          f"{'<=1.5s':>6s} {'probing':>7s} {'exc cm':>6s}")  # fmt: skip
-    for p in ("auto", "off"):
-        st = pb[p]
-        print(f"{p:8s} {st['delay_median_s']:9.2f} {st['delay_p95_s']:6.2f} "
-              f"{st['undetected']:5d} {st['right_wheel']:6.3f} {st['right_kind']:6.3f} "
-              f"{st['within_1_5_s_right_kind']:6.3f} {st['probing_median_s']:7.1f} "
-              f"{100 * st['excursion_max_m']:6.2f}")  # fmt: skip
-    for label, byp in pb["by_case"].items():
-        print(f"  {label:18s} " + "  ".join(
-            f"{p}: med {byp[p]['delay_median_s']:.2f} p95 {byp[p]['delay_p95_s']:.2f} "
-            f"kind {byp[p]['right_kind']:.2f}" for p in ("auto", "off")))  # fmt: skip
+    report["probing_blind_start"] = {}
+    for profile in profiles:
+        pb = probing_blind_start(9 if a.quick else a.probe_runs,
+                                 estimator=PROFILES[profile]["estimator"])  # fmt: skip
+        report["probing_blind_start"][profile] = pb
+        print_probing(profile, pb)
     pc = probing_cost(1 if a.quick else a.healthy_seeds)
     report["probing_cost"] = pc
     print(f"healthy missions with / without probing: {pc['missions']} pairs, "
@@ -430,7 +454,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"{pc['false_alarms'][1]}, collisions {pc['collisions'][0]} / {pc['collisions'][1]}, "
           f"arrival ratio median {_fmt(pc['arrival_ratio_median'], 3)} max "
           f"{_fmt(pc['arrival_ratio_max'], 3)}, probing {pc['probing_median_s']:.1f} s (median), "
-          f"path gap max {100 * pc['path_gap_max_m']:.1f} cm, open-loop excursion max "
+          f"path gap max {100 * pc['path_gap_max_m']:.1f} cm (two passive runs: "
+          f"{100 * pc['passive_gap_max_m']:.1f} cm), open-loop excursion max "
           f"{100 * pc['excursion_max_m']:.1f} cm")  # fmt: skip
     if not a.skip_cost:
         cost = blindness_cost(1 if a.quick else a.repeats)

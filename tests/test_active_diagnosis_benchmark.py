@@ -41,6 +41,17 @@ def test_quick_mode_scores_the_self_test_and_the_blind_start(
     assert b["runs"] == 2 and b["detected_right"] == 2 and b["self_test_right"] == 2
     # blind along the first leg: the passive delay is at least the blind time counted
     assert b["blind_median_s"] >= 5.0 and b["delay_median_s"] >= b["blind_median_s"]
+    # probing inside the mission: a blind-start locked wheel found well before the turn
+    pb = r["probing_blind_start"]["default"]
+    assert pb["runs"] == 9 and len(pb["rows"]) == 18
+    for j in (1, 2, 3):
+        case = pb["by_case"][f"wheel {j} locked"]
+        assert case["auto"]["delay_median_s"] < case["off"]["delay_median_s"] / 2
+        assert case["auto"]["right_kind"] == case["off"]["right_kind"] == 1.0
+    assert pb["off"]["probing_median_s"] == 0.0 and pb["auto"]["excursion_max_m"] <= 0.03
+    pc = r["probing_cost"]
+    assert pc["missions"] == 4 and pc["false_alarms"] == [0, 0] and pc["collisions"] == [0, 0]
+    assert pc["arrival_ratio_max"] <= 1.03 and pc["probing_median_s"] > 0
     cost = r["blindness_cost"]
     every = cost["default_every"]
     assert cost["forecast_us"] > 0 and set(cost["step_ms"]) == {"1", str(every), "1000"}

@@ -153,3 +153,39 @@ def _path_gap(q: np.ndarray, ref: np.ndarray) -> float:
     t = np.clip(((q[:, None, :] - a[None]) * ab[None]).sum(axis=2) / L2[None], 0.0, 1.0)
     near = a[None] + t[..., None] * ab[None]
     return float(np.sqrt(((q[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1).max())
+
+
+def test_probing_is_traced_and_drawn(sim: Simulator) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from omnifault.viz import plot_trajectory
+
+    res = sim.run(_blind_start([{"wheel": 1, "time": 0.0, "kind": "locked"}], "auto"), seed=0)
+    assert res.probing is not None and res.probing.any()
+    assert res.probing.sum() * res.dt == pytest.approx(res.metrics.detection.probing_s)
+    assert res.to_pandas()["probing"].sum() == res.probing.sum()
+    # the probe stops at the decision and does not come back (a decision is in force)
+    t_det = res.metrics.detection.time_s
+    assert t_det is not None and not res.probing[res.t >= t_det].any()
+    ax = plot_trajectory(res)
+    assert "probing" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_no_probing_near_an_obstacle(sim: Simulator) -> None:
+    # an obstacle beside the first leg whose inflated boundary (0.2 + 0.25 + 0.05 m) the
+    # planner passes 13-15 cm off; spells as long as the leg stays blind
+    def run(excursions: float) -> Any:
+        d = _blind_start([], "auto", clearance_excursions=excursions, max_spell_s=20.0,
+                         resolution_gamma=0.9).model_dump(mode="json")  # fmt: skip
+        d["obstacles"] = [{"x": 1.5, "y": 0.65, "radius": 0.2}]
+        res = sim.run(scenario_from_dict(d), seed=0)
+        gap = np.hypot(res.q_est[:, 0] - 1.5, res.q_est[:, 1] - 0.65) - 0.5
+        assert res.metrics.collisions == 0 and res.probing is not None
+        return res.probing, gap < 0.3
+
+    # no gate: it probes beside the obstacle; kept 10 excursions (30 cm) off: never there
+    probing, near = run(0.0)
+    assert (probing & near).sum() > 10
+    probing, near = run(10.0)
+    assert near.any() and probing.any() and not (probing & near).any()

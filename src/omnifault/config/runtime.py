@@ -71,10 +71,11 @@ class MissionProbeSettings(Strict):
         "length [s] (how often a blind wheel is checked again)",
     )
     resolution_gamma: float = Field(
-        0.0, ge=0, lt=1.0,
+        0.3, ge=0, lt=1.0,
         description="a spell ends once the commands sent in it would have shown every probed "
-        "wheel turning at this share of its command or less (0: a locked wheel) and the "
-        "healthy hypothesis is the probable one",
+        "wheel turning at this share of its command or less (0: only a locked wheel; 0.3 "
+        "asks twice the evidence a locked wheel needs) and the healthy hypothesis holds the "
+        "detector's threshold",
     )
     clearance_excursions: float = Field(
         3.0, ge=0, le=100.0,

@@ -20,8 +20,9 @@ commands actually sent. Enough evidence: the divergence the spell's sent command
 healthy and each probed wheel locked, with the bank's own wheel-speed variances (as the
 self-test's verdict, :mod:`omnifault.runtime.self_test`), has reached what a decision needs
 divided by ``(1 - resolution_gamma)^2`` (a partial wheel's divergence scales with ``(1 -
-gamma)^2``) while the healthy hypothesis is the probable one: then the wheel would have shown,
-and the spell ends; after ``rest_s`` a wheel still blind is checked again.
+gamma)^2``) while the healthy hypothesis holds the detector's decision threshold: then the
+wheel would have shown, and the spell ends; after ``rest_s`` a wheel still blind is checked
+again.
 """
 
 from __future__ import annotations
@@ -203,8 +204,8 @@ class MissionProber:
         if not self.active or not self._sent or self._k % (4 * self.settings.half_period_steps):
             return False  # checked at the end of a cycle: the wave ends at zero mean
         out = det.output()
-        if out.probabilities.size == 0 or out.probabilities[0] < 0.5:
-            return False
+        if out.probabilities.size == 0 or out.probabilities[0] < det.settings.threshold:
+            return False  # the bank is not yet sure the robot is healthy
         s = self.settings
         n = self.params.n_wheels
         w = np.array(self._sent)

@@ -95,6 +95,8 @@ class ControlStep:
     obstacle_forecast : ObstacleForecast or None
         Where the controller predicted the moving obstacles over its horizon (None without
         moving obstacles).
+    probing : bool
+        A mission probe was added to the command (:mod:`omnifault.runtime.mission_probe`).
     """
 
     u: FloatArray
@@ -114,6 +116,7 @@ class ControlStep:
     obstacles_dropped: int = 0
     covariance: FloatArray | None = None
     obstacle_forecast: ObstacleForecast | None = None
+    probing: bool = False
 
 
 @runtime_checkable
@@ -340,5 +343,6 @@ class NMPCController:
             predicted=info.predicted, reference=ref_next,
             obstacles_considered=info.obstacles_considered,
             obstacles_dropped=info.obstacles_dropped, obstacle_forecast=st.obstacle_forecast,
+            probing=st.probing,
             **common,
         )

@@ -170,6 +170,8 @@ class SimResult(Trace):
                 f"SimResult.hypotheses has {len(self.hypotheses)} labels but probs has "
                 f"{probs.shape[1]} columns"
             )
+        if self.probing is not None and np.shape(self.probing) != (K,):
+            raise _shape_error("probing", self.probing, f"({K},)")
         if np.shape(self.covariance) != (K, 3, 3):
             raise _shape_error("covariance", self.covariance, f"({K}, 3, 3)")
         pred = np.asarray(self.predicted)
@@ -210,6 +212,8 @@ class SimResult(Trace):
         cols["obstacles_dropped"] = self.obstacles_dropped
         cols["solve_ms"] = self.solve_ms
         cols["solver_status"] = self.solver_status
+        if self.probing is not None:
+            cols["probing"] = self.probing.astype(int)
         cols["clearance_m"] = self.clearance
         cols["tracking_error_m"] = self.tracking_error
         moving = [i for i, o in enumerate(self.obstacles) if o.moving]

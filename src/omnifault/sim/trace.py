@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,9 @@ class Trace:
     obstacle_forecast : (K, M, N+1, 2) where the controller predicted the ``M`` moving obstacles
         over its horizon at each step (NaN where it did not; ``(K, 0, 0, 2)`` without moving
         obstacles)
+    probing : (K,) bool or None
+        A mission probe was added to the step's command (:mod:`omnifault.runtime.mission_probe`;
+        None: not recorded)
     """
 
     t: FloatArray
@@ -61,6 +64,7 @@ class Trace:
     decided_kind: list[str]
     covariance: FloatArray
     obstacle_forecast: FloatArray
+    probing: NDArray[np.bool_] | None = field(default=None, kw_only=True)
 
     @classmethod
     def allocate(
@@ -86,7 +90,7 @@ class Trace:
             obstacles_considered=np.zeros(K, dtype=np.int64),
             obstacles_dropped=np.zeros(K, dtype=np.int64), solver_status=[], decided_kind=[],
             covariance=np.zeros((K, 3, 3)),
-            obstacle_forecast=np.full((K, 0, 0, 2), np.nan),
+            obstacle_forecast=np.full((K, 0, 0, 2), np.nan), probing=np.zeros(K, dtype=bool),
         )  # fmt: skip
 
     def record(self, k: int, t: float, q: FloatArray, s: ControlStep) -> None:
@@ -112,6 +116,8 @@ class Trace:
         self.decided_kind.append(s.kind)
         if s.covariance is not None:
             self.covariance[k] = s.covariance
+        if self.probing is not None:
+            self.probing[k] = s.probing
         if s.obstacle_forecast is not None:
             c = s.obstacle_forecast.centres
             if self.obstacle_forecast.shape[1:3] != c.shape[:2]:
@@ -165,4 +171,5 @@ class Trace:
             obstacles_dropped=self.obstacles_dropped[sl], solver_status=self.solver_status[:k_end],
             decided_kind=self.decided_kind[:k_end], covariance=self.covariance[sl],
             obstacle_forecast=self.obstacle_forecast[sl],
+            probing=None if self.probing is None else self.probing[sl],
         )  # fmt: skip

@@ -182,8 +182,10 @@ def plot_trajectory(result: SimResult, ax: Axes | None = None, *, robot: bool = 
 
     Draws the reference polyline start -> waypoints, the numbered waypoints (red crosses), the
     obstacles with their footprint-inflated outline (dashed, radius + ``footprint_radius``), the
-    driven (true) path coloured by the detector's decided mode, the fault onset (star) and the
-    detection (diamond) on the path, and (``robot=True``) the robot body at start and end.
+    driven (true) path coloured by the detector's decided mode, the stretches where the
+    navigator probed a blind wheel (a wide pale band under the path), the fault onset (star)
+    and the detection (diamond) on the path, and (``robot=True``) the robot body at start and
+    end.
 
     Parameters
     ----------
@@ -219,6 +221,7 @@ def plot_trajectory(result: SimResult, ax: Axes | None = None, *, robot: bool = 
                 label=None if m in seen else f"path: {mode_label(m)}",
             )
             seen.add(m)
+        _mark_probing(ax, result, q)
         for ev in fault_events(result):
             ax.plot(
                 q[ev.step, 0],
@@ -350,6 +353,22 @@ def plot_mode_probabilities(result: SimResult, ax: Axes | None = None) -> Axes:
         ax.set_title(f"Mode probabilities: {_title(result)}")
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     return ax
+
+
+def _mark_probing(ax: Axes, result: SimResult, q: np.ndarray) -> None:
+    """The probing stretches of the path as a wide pale band under it."""
+    probing = result.probing
+    if probing is None or not np.any(probing):
+        return
+    first = True
+    for a, b, m in mode_runs(np.asarray(probing, dtype=np.int64)):
+        if m != 1:
+            continue
+        stop = min(b + 1, q.shape[0])
+        ax.plot(q[a:stop, 0], q[a:stop, 1], color="#f2b134", lw=7.0, alpha=0.45,
+                solid_capstyle="round", zorder=3,
+                label="probing" if first else None)  # fmt: skip
+        first = False
 
 
 def _mark_decision_history(ax: Axes, result: SimResult) -> None:
