@@ -95,6 +95,8 @@ class ControlStep:
     obstacle_forecast : ObstacleForecast or None
         Where the controller predicted the moving obstacles over its horizon (None without
         moving obstacles).
+    probing : bool
+        A mission probe was added to the command (:mod:`omnifault.runtime.mission_probe`).
     """
 
     u: FloatArray
@@ -114,6 +116,7 @@ class ControlStep:
     obstacles_dropped: int = 0
     covariance: FloatArray | None = None
     obstacle_forecast: ObstacleForecast | None = None
+    probing: bool = False
 
 
 @runtime_checkable
@@ -159,6 +162,18 @@ class BlindnessWatch(Protocol):
 
     @property
     def blind_s(self) -> dict[str, float]: ...
+
+
+@runtime_checkable
+class MissionProbing(Protocol):
+    """A controller that probes inside a mission (:mod:`omnifault.runtime.mission_probe`):
+    time spent probing [s] and the largest open-loop excursion of its extra commands [m]."""
+
+    @property
+    def probing_s(self) -> float: ...
+
+    @property
+    def probe_excursion_m(self) -> float: ...
 
 
 @runtime_checkable
@@ -263,6 +278,17 @@ class NMPCController:
         return {} if self._nav is None else self._nav.blind_s
 
     @property
+    def probing_s(self) -> float:
+        """Time spent probing inside the mission [s]
+        (:attr:`omnifault.runtime.Navigator.probing`)."""
+        return 0.0 if self._nav is None else self._nav.probing.probing_s
+
+    @property
+    def probe_excursion_m(self) -> float:
+        """Largest open-loop displacement of the probe's extra commands over a spell [m]."""
+        return 0.0 if self._nav is None else self._nav.probing.excursion_m
+
+    @property
     def fault_case(self) -> str | None:
         """:attr:`omnifault.runtime.Navigator.fault_case` (None before a mission)."""
         return None if self._nav is None else self._nav.fault_case
@@ -317,5 +343,6 @@ class NMPCController:
             predicted=info.predicted, reference=ref_next,
             obstacles_considered=info.obstacles_considered,
             obstacles_dropped=info.obstacles_dropped, obstacle_forecast=st.obstacle_forecast,
+            probing=st.probing,
             **common,
         )
