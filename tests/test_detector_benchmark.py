@@ -151,10 +151,10 @@ def test_quick_path_on_mecanum4_covers_its_four_wheels(fdi, scripted, monkeypatc
     assert seen == {"variants": "mecanum4", "mismatch": "mecanum4"}
     rep = json.loads(out.read_text())
     assert rep["preset"] == "mecanum4" and rep["n_wheels"] == 4 and rep["quick"] is True
-    # healthy + one hypothesis per wheel; the bank adds the free-spinning, the latched and one
-    # both-free filter per other wheel
+    # healthy + one hypothesis per wheel; the bank adds the free-spinning, the latched and two
+    # pair filters per other wheel (the first wheel free with that one free or held)
     B = rep["bank_update"]
-    assert (B["preset"], B["hypotheses"], B["filters"], B["steps"]) == ("mecanum4", 5, 10, 50)
+    assert (B["preset"], B["hypotheses"], B["filters"], B["steps"]) == ("mecanum4", 5, 13, 50)
     runs = rep["runs"]
     assert len(runs["locked"]) == 24 and len(runs["stuck_partial"]) == 12
     assert sorted({r["fault"]["wheel"] for r in runs["locked"]}) == [1, 2, 3, 4]
@@ -171,5 +171,5 @@ def test_quick_path_on_mecanum4_covers_its_four_wheels(fdi, scripted, monkeypatc
     assert rep["fault_free"]["hours"] == pytest.approx(len(trajs) * 3.0 / 60.0)
     assert set(rep["targets"]) >= {"delay_median_le_0.3s", "isolation_ge_99pct"}
     text = fdi.format_report(rep)
-    assert "robot mecanum4 (4 wheels); bank: 5 hypotheses, 10 filters" in text
+    assert "robot mecanum4 (4 wheels); bank: 5 hypotheses, 13 filters" in text
     assert "rows true wheel 1-4; cols none, 1, 2, 3, 4" in text

@@ -395,9 +395,14 @@ def _digest(res: Any) -> str:
 
 @pytest.mark.parametrize("key", list(STATIC_REFERENCE))
 def test_static_scenario_is_unchanged(sim: Simulator, key: tuple[str, str]) -> None:
+    """Passive missions (``navigator.probing: off``: probing where the plan is blind changes the
+    commands by design, tests/test_mission_probe.py)."""
     ref = STATIC_REFERENCE[key]
-    res = sim.run(key[0], controller=key[1], seed=0, bound=True)
-    again = sim.run(key[0], controller=key[1], seed=0, bound=True)
+    data = load_scenario(key[0]).model_dump(mode="json")
+    data["navigator"] = {**(data.get("navigator") or {}), "probing": "off"}
+    sc = scenario_from_dict(data)
+    res = sim.run(sc, controller=key[1], seed=0, bound=True)
+    again = sim.run(sc, controller=key[1], seed=0, bound=True)
     assert _digest(res) == _digest(again)  # bit for bit on this machine
     m = without_timings(res.metrics)
     close = partial(pytest.approx, rel=1e-9, abs=1e-12)

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from omnifault.config import load_scenario
+from omnifault.config import load_scenario, scenario_from_dict
 from omnifault.control import NMPC, NMPCSettings, SolverStatus, StepInfo
 from omnifault.control.buffers import SolverBuffers
 from omnifault.control.codes import IntOption, RealOption
@@ -320,8 +320,12 @@ def test_locked_wheel_mission_keeps_the_limit_at_every_step(
 def test_without_a_limit_the_mission_is_unchanged(simulator: Simulator) -> None:
     """Commands of the built-in obstacle mission without a limit, as recorded: the rate rows are
     off. (Recorded again when the detector became calibration-aware: its estimates, and so the
-    plans, changed, and it decides the locked wheel at 10.8 s instead of 10.3 s.)"""
-    res = simulator.run("paper-obstacles")
+    plans, changed, and it decides the locked wheel at 10.8 s instead of 10.3 s.) The mission
+    runs passive (``navigator.probing: off``): probing on its first leg, where wheel 1 is blind,
+    changes the commands there by design (tests/test_mission_probe.py)."""
+    data = load_scenario("paper-obstacles").model_dump(mode="json")
+    data["navigator"] = {**(data.get("navigator") or {}), "probing": "off"}
+    res = simulator.run(scenario_from_dict(data))
     u = res.omega_cmd
     assert u.shape == (384, 3)
     recorded = {
