@@ -78,8 +78,10 @@ def test_a_directory_and_a_missing_file_are_named(tmp_path):
     res = invoke("campaign", str(tmp_path / "none.yaml"), "--out", str(tmp_path / "o"))
     assert_refused(res, ["none.yaml", "does not exist"], tmp_path / "o")
     res = invoke("campaign", "no-such-campaign", "--out", str(tmp_path / "o"))
-    assert_refused(res, ["no-such-campaign", "built-ins: four-wheels, moving-obstacles, paper-faults"],
-                   tmp_path / "o")
+    assert_refused(
+        res, ["no-such-campaign", "built-ins: four-wheels, moving-obstacles, paper-faults"],
+        tmp_path / "o",
+    )
 
 
 BAD_OPTIONS = [
