@@ -5,14 +5,15 @@ variants (free and stuck wheels, a plant with slip, lag and calibration errors, 
 and lists every run whose metrics (minus the timing fields) or trajectory (minus the timing
 columns) differ, bit for bit. Exit code 1 when one differs.
 
-``benchmarks/fingerprints.json`` was recorded after the general wheel model, the MuJoCo
-four-wheel plant and the blindness measure were merged. Against the fingerprints recorded on
-commit ec0af32, before them, every run's trajectory and its metrics without the two new keys
-(``detection.blind_s``, ``detection.self_test``) were identical, except ``paper/four-wheels``
-(three runs), whose plant now treats the locked wheel as a rolling constraint instead of a
-wheel held at zero speed in the least-squares ``S^+``. Bits are those of one machine: numpy's
-and the compiler's vector kernels can differ in the last bit between CPUs, so record a
-reference on the machine that checks it.
+``benchmarks/fingerprints.json`` was recorded after probing inside missions (navigator
+``probing: auto``, a ``probing`` column in the trajectory), the failed-wheel model of bases with
+more than three wheels and its second-fault rules. Probing changes the runs by design (every
+trajectory gains the column; missions with a blind leg probe it). Against fingerprints recorded
+on the commit before the second-fault rules (d67a8ed), every run was identical except three
+four-wheel double faults (``mecanum-double-free`` fault-aware and unaware,
+``omni4x-double-locked`` fault-aware): every three-wheel run kept its bits. Bits are those of
+one machine: numpy's and the compiler's vector kernels can differ in the last bit between CPUs,
+so record a reference on the machine that checks it.
 """
 
 from __future__ import annotations

@@ -241,3 +241,24 @@ def test_detector_second_fault_phase_follows_the_analysis() -> None:
     assert det3._second_phase(1, 2) is Phase.UNCONTROLLABLE
     assert Phase.TWO_FAULTS.decided and Phase.UNCONTROLLABLE.decided
     assert not Phase.ONE_FAULT.decided
+
+
+
+def test_pair_filters_of_a_four_wheel_bank() -> None:
+    """After a first decision on wheel j the pair filters of every other wheel h model j
+    free-spinning with h free-spinning too or held (its parameters estimated); each competes
+    with the other kind of its wheel. Three wheels have none."""
+    det = FaultDetector(RobotParams.preset("omni4-x"), 0.1)
+    bank = det._bank
+    assert len(bank.pair_slots) == 2 * 3 and bank.B == 13
+    bank.rebase(2)
+    models = {bank.pair_of(k): bank.model(k) for k in bank.pair_slots}
+    assert models == {(h, "free"): ((), tuple(sorted((2, h)))) for h in (1, 3, 4)} | {
+        (h, "held"): ((h,), (2,)) for h in (1, 3, 4)}
+    for k in bank.pair_slots:
+        h, kind = bank.pair_of(k)
+        (sib,) = bank.pair_siblings(k)
+        assert bank.pair_of(sib) == (h, "held" if kind == "free" else "free")
+        sel = list(np.flatnonzero(bank._Sel[k]) + 1)
+        assert sel == ([h] if kind == "held" else [])
+    assert FaultDetector(RobotParams(), 0.1)._bank.pair_slots == []

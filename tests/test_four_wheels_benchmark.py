@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ import pytest
 from omnifault.campaign import load_campaign
 from omnifault.cli import BENCHMARKS
 from omnifault.config import load_scenario, scenario_from_dict
+from omnifault.sim import Simulator
 
 FOUR_WHEEL_SCENARIOS = {
     "omni4x-fault": ("omni4-x", [(2, "locked")]),
@@ -141,3 +143,46 @@ def test_four_wheels_campaign_validates_and_samples() -> None:
         assert sc.start != [0.0, 0.0, 0.0]
         seen.add((sc.robot.preset, len(sc.faults)))
     assert seen == {(p, n) for p in ("omni4-x", "mecanum4") for n in (1, 2)}
+
+
+
+def _recorded_run(benchmark_module, row: dict[str, Any]) -> Any:
+    fw = benchmark_module("four_wheels")
+    row = {"kind": "fault", "pose_std": [0.01, 0.01, 0.01]} | row
+    return Simulator().run(scenario_from_dict(fw.scenario_of(row)), controller="fault-aware")
+
+
+def test_two_locked_wheels_are_not_taken_for_a_pair_with_a_free_one(benchmark_module) -> None:
+    """A recorded run of the benchmark: wheel 2 of omni4-x locked, wheel 3 locked 6.7 s later.
+    Pushing against two locked wheels the robot hardly moves and every model with wheel 3
+    failed fits it; a pair filter with the first wheel free-spinning had gained a little
+    evidence when the second fault was confirmed, was taken, and the robot drove on (timeout).
+    A pair now needs the decision's log-odds: the robot stops."""
+    res = _recorded_run(benchmark_module, {
+        "run": 44, "preset": "omni4-x", "mission": "paper",
+        "faults": [{"wheel": 2, "time": 13.55, "kind": "locked"},
+                   {"wheel": 3, "time": 20.21, "kind": "locked"}],
+        "start": [0.1856, -0.0397, -0.1576], "noise_seed": 2105376311})  # fmt: skip
+    m = res.metrics
+    assert m.status == "uncontrollable" and m.fault_case == "double-uncontrollable"
+    assert m.collisions == 0 and m.stop_after_decision_s is not None
+    second = [e for e in m.detection.decisions if e["event"] == "second fault"]
+    assert second and second[0]["wheel"] == 3 and second[0]["kind"] != "free"
+
+
+def test_two_free_wheels_are_not_stopped_as_two_held_ones(benchmark_module) -> None:
+    """A recorded run: wheel 4 of mecanum4 free-spinning (invisible), wheel 2 free-spinning
+    6.9 s later, decided first (as stuck). Both wheels held fitted as well as the pair at the
+    second decision and the robot was stopped as uncontrollable. The pair filters now start
+    from the second-fault filter's pose, and the stop waits up to 1 s for the pair: two free
+    wheels, the mission completed."""
+    res = _recorded_run(benchmark_module, {
+        "run": 241, "preset": "mecanum4", "mission": "paper",
+        "faults": [{"wheel": 4, "time": 9.09, "kind": "free"},
+                   {"wheel": 2, "time": 15.96, "kind": "free"}],
+        "start": [-0.0083, -0.1109, 0.171], "pose_std": [0.03, 0.03, 0.02],
+        "noise_seed": 1314930991})  # fmt: skip
+    m = res.metrics
+    assert m.status == "completed" and m.fault_case == "double-controllable"
+    events = {(e["wheel"], e["kind"], e["event"]) for e in m.detection.decisions}
+    assert {(2, "free", "kind"), (4, "free", "second fault")} <= events

@@ -65,6 +65,13 @@ from omnifault.model import RobotParams, wheel_mix
 
 FloatArray = NDArray[np.float64]
 
+#: The pair filters' kinds (more than three wheels), each for every wheel but the first decided
+#: one: the first wheel free-spinning with the pair's wheel free-spinning too, or held. (A third
+#: kind, the first wheel held and the pair's wheel free-spinning, was measured worse in
+#: ``benchmarks/four_wheels.py``: two locked wheels read as a locked and a free one, the robot
+#: driven on; double-controllable success 90.3 / 88.9 % against 90.3 / 95.8 % without it.)
+PAIR_KINDS: tuple[str, ...] = ("free", "held")
+
 
 class BankStep(NamedTuple):
     """Per-filter results of one bank step: views of one fresh copy of the output buffer.
@@ -129,14 +136,16 @@ class FilterBank:
         self.latched_slot: int | None = B if s.allow_recovery else None
         B = B + 1 if self.latched_slot is not None else B
         # more than three wheels: after a first decision, two filters per other wheel model the
-        # first one free-spinning with that wheel free-spinning too, or held (a free wheel of
-        # four drives nothing the others do not, and shows only with a second failure)
+        # first one free-spinning with that wheel free-spinning too ("free") or held ("held"):
+        # a free wheel of four drives nothing the others do not, and shows only with a second
+        # failure
         self.pair_slots: list[int] = (
-            list(range(B, B + 2 * (n - 1))) if mixes(n) and self.free_slot is not None else []
-        )
-        #: kind of the second wheel of each pair filter: "free" or "held"
+            list(range(B, B + len(PAIR_KINDS) * (n - 1)))
+            if mixes(n) and self.free_slot is not None else []
+        )  # fmt: skip
+        #: kind of each pair filter (:data:`PAIR_KINDS`)
         self.pair_kinds: list[str] = (
-            ["free"] * (n - 1) + ["held"] * (n - 1) if self.pair_slots else []
+            [k for k in PAIR_KINDS for _ in range(n - 1)] if self.pair_slots else []
         )
         B = self.B = B + len(self.pair_slots)
         self._theta_var = np.array(
@@ -286,7 +295,13 @@ class FilterBank:
         (placeholders while no decision is in force)."""
         j = self._first or 0
         others = [h for h in range(1, self.n + 1) if h != j][: self.n - 1]
-        return (others * 2)[: len(self.pair_slots)]
+        return (others * len(PAIR_KINDS))[: len(self.pair_slots)]
+
+    def pair_siblings(self, pair_slot: int) -> list[int]:
+        """The other pair filters of the same wheel (the other kinds)."""
+        i = self.pair_slots.index(pair_slot)
+        m = self.n - 1
+        return [self.pair_slots[f * m + i % m] for f in range(len(PAIR_KINDS)) if f != i // m]
 
     def _write_models(self, models: list[tuple[tuple[int, ...], tuple[int, ...]]]) -> None:
         Mix = self._Mix
@@ -346,11 +361,15 @@ class FilterBank:
         P[F] = self._P0_free
         P[F, :3, :3] = P[ref, :3, :3]
 
-    def restart_pairs(self, slots: list[int], ref: int) -> None:
-        """Restart the pair filters ``slots`` at filter ``ref``'s pose and pose covariance; a held
-        second wheel's parameters from their prior (a free one has none)."""
+    def restart_pairs(self, slots: list[int]) -> None:
+        """Restart the pair filters ``slots`` at the pose and pose covariance of their wheel's
+        second-fault filter (both wheels held: the pair's closest model, and a filter that has
+        followed the motion since before the second failure); a held second wheel's parameters
+        from their prior (a free one has none)."""
         X, P = self.X, self.P
+        wheels = self.pair_wheels()
         for k in slots:
+            ref = wheels[self.pair_slots.index(k)]
             X[k, :3] = X[ref, :3]
             X[k, 3:] = 0.0
             P[k] = 0.0

@@ -40,6 +40,14 @@ fault must hold the threshold for ``second_fault_confirm_samples`` (1 s) and its
 off by more than a calibration error could explain: the lag of an estimated first fault after
 the commands jump, a skid, a hop of the base used to be read as a second failure within a
 second. The first wheel's model then stays at its estimate of that moment (:class:`FirstFault`).
+A free wheel of four drives nothing the other three do not: it is invisible until a second
+failure, which may be decided first. The pair filters of :class:`.FilterBank` (two failed
+wheels, one of them free-spinning) compete with the second-fault filters, which stop following
+the first wheel's estimate once a second fault rises (the decided filter's estimate drifts to
+explain both). While the robot pushes against two locked wheels every model with the second
+wheel failed fits, so a pair, which keeps the robot driving, must win with the decision's
+log-odds; a confirmed second fault that would stop the robot waits up to
+``second_fault_confirm_samples`` more for a pair with evidence, and stops it otherwise.
 A decision is withdrawn when the healthy model is back (:mod:`.recovery`): the bank returns to
 watching, status ``recovered``, and the history (:attr:`FaultDetector.events`) keeps both.
 
@@ -110,6 +118,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _LOG_HALF = -math.log(2.0)
+#: probability of a second-fault hypothesis above which the first wheel's model is held
+_SECOND_RISING_P = 0.05
 
 
 class Phase(Enum):
@@ -329,6 +339,7 @@ class FaultDetector:
         self._confirm = ConfirmCounter()
         self._free = FreeWheelTest()
         self._pairs = [FreeWheelTest() for _ in self._bank.pair_slots]
+        self._deferred = 0
         self._second_free = False
         self._probs.reset(0)
         self._kinds.clear()
@@ -446,12 +457,24 @@ class FaultDetector:
             bank.restart_free(ref, first.slot - 1, w[first.slot - 1])
         dormant_pairs = [k for k, t in zip(bank.pair_slots, self._pairs, strict=True) if t.dormant]
         if dormant_pairs:
-            bank.restart_pairs(dormant_pairs, ref)
-        if self._phase is Phase.ONE_FAULT and first is not None:
+            bank.restart_pairs(dormant_pairs)
+        if self._phase is Phase.ONE_FAULT and first is not None and not self._second_rising(first):
             bank.follow_first(first.slot)
             if self._watch.dormant and bank.latched_slot is not None:
                 est = self._estimate
                 bank.restart_latched(ref, est.gamma, est.offset)
+
+    def _second_rising(self, first: FirstFault) -> bool:
+        """More than three wheels: a second-fault hypothesis holds more than
+        ``_SECOND_RISING_P`` of the probability. The decided filter's estimate of the first
+        wheel then drifts to explain the second failure too (a locked wheel read as partial,
+        then free), so the second-fault filters keep the first wheel where it was: the
+        pair filters (one of the two free-spinning) are tested against that model. Three wheels
+        keep following (a second failure there stops the robot whatever the kinds)."""
+        if not self._bank.pair_slots:
+            return False
+        _, p = most_probable_fault(self._probs.log_p, first.slot)
+        return p > _SECOND_RISING_P
 
     def _learn(self, r: BankStep, blind: list[bool], frozen: list[bool]) -> bool:
         """Use a measurement: Bayes' rule, the free-spinning CUSUM, the decision and the
@@ -464,17 +487,14 @@ class FaultDetector:
         kl_min = self.settings.freeze_kl
         if F is not None and self._free.active and not at_rest and r.sep[F] >= kl_min:
             self._free.accumulate(ll[F], ll[ref])
-        # a pair (first wheel free-spinning, its wheel free or held) must beat the decided
-        # model, the second-fault model of its wheel (both held at their estimates, as two
-        # locked ones would be) and the pair of the other kind
+        # a pair (two failed wheels, one of them free-spinning) must beat the decided model,
+        # the second-fault model of its wheel (both held at their estimates, as two locked ones
+        # would be) and the pairs of the other kinds of its wheel
         bank = self._bank
-        n1 = len(self._pairs) // 2
-        for i, (k, test, h) in enumerate(
-            zip(bank.pair_slots, self._pairs, bank.pair_wheels(), strict=True)
-        ):
+        for k, test, h in zip(bank.pair_slots, self._pairs, bank.pair_wheels(), strict=True):
             if test.active and not at_rest and r.sep[k] >= kl_min:
-                sibling = bank.pair_slots[(i + n1) % (2 * n1)]
-                test.accumulate(ll[k], max(ll[ref], ll[h], ll[sibling]))
+                rival = max(ll[x] for x in bank.pair_siblings(k))
+                test.accumulate(ll[k], max(ll[ref], ll[h], rival))
         L = self._bank.latched_slot
         if L is not None and self._watch.active and not at_rest:
             # evidence counts only while the wheel turns at its command; a sample where it does
@@ -509,8 +529,29 @@ class FaultDetector:
         # a second wheel counts only while calibration cannot explain it, every sample
         above = pbest >= s.threshold and not (skip and self._within_calibration(best))
         if self._confirm.observe(best, above) < need:
+            self._deferred = 0
+            return False
+        if skip and self._defer_stop(skip, best):
             return False
         self._latch(best, pbest)
+        return True
+
+    def _defer_stop(self, first: int, second: int) -> bool:
+        """Hold a confirmed second fault that would stop the robot while a pair filter of its
+        wheel (the base driven on, one of the two wheels free-spinning) gains evidence over it,
+        for up to ``second_fault_confirm_samples`` more samples: two locked wheels and a free
+        one with a failed one fit alike while the robot hardly moves. The pair must then win
+        with the decision's log-odds (:meth:`_test_pairs`, :meth:`_best_pair`); otherwise the
+        robot stops. True while held."""
+        if self._deferred >= self.settings.second_fault_confirm_samples:
+            return False
+        if self._second_phase(first, second) is not Phase.UNCONTROLLABLE:
+            return False
+        bank = self._bank
+        if not any(t.active and t.cusum > 0.0 and bank.pair_of(k)[0] == second
+                   for k, t in zip(bank.pair_slots, self._pairs, strict=True)):  # fmt: skip
+            return False
+        self._deferred += 1
         return True
 
     def _recovery_under_test(self) -> bool:
@@ -568,14 +609,16 @@ class FaultDetector:
         self._hold_until = self._t + self.settings.calibration_hold_s
         if self._first is None:
             self._latch_first(slot)
-        elif (pair := self._best_pair(slot)) is not None:
+            return
+        held = self._second_phase(self._first.slot, slot)
+        if (pair := self._best_pair(slot, held)) is not None:
             # a pair filter explains this wheel better than both wheels held: take it
             self._decisions.pop()
             self._events.pop()
             self._latch_pair(pair)
         else:
             # the first wheel's model stays at its estimate of this moment
-            self._phase = self._second_phase(self._first.slot, slot)
+            self._phase = held
             j0 = self._first.slot - 1
             self._first.frozen_hat = (float(gamma[j0]), float(offset[j0]))
             self._free.stop()
@@ -587,9 +630,9 @@ class FaultDetector:
             test.stop()
 
     def _test_pairs(self) -> bool:
-        """Decide whether the first decided wheel spins freely and another one failed too (more
-        than three wheels): a pair filter whose CUSUM against the decided filter, that wheel's
-        second-fault filter and the pair of the other kind holds the decision's log-odds for
+        """Decide whether two wheels failed, one of them free-spinning (more than three
+        wheels): a pair filter whose CUSUM against the decided filter, that wheel's
+        second-fault filter and the pairs of the other kinds holds the decision's log-odds for
         ``second_fault_confirm_samples`` (the second-fault rule) wins, and the two wheels are
         the decided faults. True when it decided."""
         allowed = not self._recovery_under_test()
@@ -600,10 +643,13 @@ class FaultDetector:
                 return True
         return False
 
-    def _best_pair(self, wheel: int) -> int | None:
-        """The pair filter of ``wheel`` with evidence over both wheels held (CUSUM above 0),
-        the larger of the two kinds; None without one."""
-        best, top = None, 0.0
+    def _best_pair(self, wheel: int, held: Phase) -> int | None:
+        """The pair filter of ``wheel`` with evidence over both wheels held, the largest of its
+        kinds; None without one. Evidence is a CUSUM above 0 when both held (phase ``held``)
+        leave the base driven too, and the decision's log-odds when they would stop it: with
+        two locked wheels every model with that wheel failed fits a robot that hardly moves,
+        and a little evidence is no reason to drive on."""
+        best, top = None, self._h if held is Phase.UNCONTROLLABLE else 0.0
         for k, test in zip(self._bank.pair_slots, self._pairs, strict=True):
             if test.active and self._bank.pair_of(k)[0] == wheel and test.cusum > top:
                 best, top = k, test.cusum
@@ -697,7 +743,10 @@ class FaultDetector:
     def _test_free(self) -> None:
         """Decide whether the decided wheel spins freely; if so its filter takes that model."""
         # a wheel whose recovery is under test is not taken for a free-spinning one
-        allowed = not self._recovery_under_test()
+        first = self._first
+        allowed = not self._recovery_under_test() and not (
+            first is not None and self._second_rising(first)
+        )
         if not self._free.confirm(self._h, self.settings.confirm_samples, allowed):
             return
         ref = self._ref
