@@ -7,13 +7,13 @@ columns) differ, bit for bit. Exit code 1 when one differs.
 
 ``benchmarks/fingerprints.json`` was recorded after probing inside missions (navigator
 ``probing: auto``, a ``probing`` column in the trajectory), the failed-wheel model of bases with
-more than three wheels and its second-fault rules. Probing changes the runs by design (every
-trajectory gains the column; missions with a blind leg probe it). Against fingerprints recorded
-on the commit before the second-fault rules (d67a8ed), every run was identical except three
-four-wheel double faults (``mecanum-double-free`` fault-aware and unaware,
-``omni4x-double-locked`` fault-aware): every three-wheel run kept its bits. Bits are those of
-one machine: numpy's and the compiler's vector kernels can differ in the last bit between CPUs,
-so record a reference on the machine that checks it.
+more than three wheels, its second-fault rules and recovery gate. Probing changes the runs by
+design (every trajectory gains the column; missions with a blind leg probe it). Against
+fingerprints recorded on the commit before the second-fault rules (d67a8ed), every run was
+identical except three four-wheel double faults (``mecanum-double-free`` fault-aware and
+unaware, ``omni4x-double-locked`` fault-aware): every three-wheel run kept its bits. Bits are
+those of one machine: numpy's and the compiler's vector kernels can differ in the last bit
+between CPUs, so record a reference on the machine that checks it.
 """
 
 from __future__ import annotations

@@ -262,3 +262,16 @@ def test_pair_filters_of_a_four_wheel_bank() -> None:
         sel = list(np.flatnonzero(bank._Sel[k]) + 1)
         assert sel == ([h] if kind == "held" else [])
     assert FaultDetector(RobotParams(), 0.1)._bank.pair_slots == []
+
+
+def test_a_jammed_wheel_of_four_is_given_back() -> None:
+    """A wheel of four locked for 1 s, then driving again: decided, then recovered once it
+    follows its command. The recovery gate reads the wheel's speed from the decided filter's
+    held model: a free-spinning wheel's speed does not show in the motion of four wheels, so the
+    free-spinning filter's estimate (the three-wheel gate) never followed the command."""
+    res = _mission("omni4-x", [{"wheel": 1, "time": 25.0, "kind": "locked", "until": 26.0}])
+    m = res.metrics
+    events = [(e["event"], e["wheel"]) for e in m.detection.decisions]
+    assert events[0] == ("decided", 1) and ("recovered", 1) in events
+    recovered = next(e["time_s"] for e in m.detection.decisions if e["event"] == "recovered")
+    assert recovered > 26.0 and m.status == "completed"

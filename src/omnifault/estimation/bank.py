@@ -69,7 +69,8 @@ FloatArray = NDArray[np.float64]
 #: one: the first wheel free-spinning with the pair's wheel free-spinning too, or held. (A third
 #: kind, the first wheel held and the pair's wheel free-spinning, was measured worse in
 #: ``benchmarks/four_wheels.py``: two locked wheels read as a locked and a free one, the robot
-#: driven on; double-controllable success 90.3 / 88.9 % against 90.3 / 95.8 % without it.)
+#: driven on; double-controllable success 90.3 / 88.9 % against 90.3 / 95.8 % without it, before
+#: the four-wheel recovery gate of the detector.)
 PAIR_KINDS: tuple[str, ...] = ("free", "held")
 
 

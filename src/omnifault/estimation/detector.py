@@ -565,7 +565,9 @@ class FaultDetector:
         a wheel that drives again follows it, a free-spinning or stuck one does not (it
         ignores the probe; a free wheel coasting at a steady command cannot be told from one
         that drives). False without that filter (a free wheel could not be told from a
-        wheel that drives again)."""
+        wheel that drives again). More than three wheels: a free-spinning wheel's speed does
+        not show in the motion (the others set the twist), so the speed is the decided filter's
+        held wheel, ``g omega + o``, which the rolling constraint makes observable."""
         first, bank, s = self._first, self._bank, self.settings
         assert first is not None
         slot = bank.free_slot if self._free.active else None
@@ -574,7 +576,12 @@ class FaultDetector:
         w = float(self._w[first.slot - 1])
         if abs(w) < 2.0 * s.offset_snap or not self._watch.command_varied:
             return False
-        speed, var = float(bank.X[slot, 4]), max(float(bank.P[slot, 4, 4]), 0.0)
+        if bank.pair_slots:
+            x, P = bank.X[first.slot], bank.P[first.slot]
+            speed = float(x[3]) * w + float(x[4])
+            var = max(w * w * float(P[3, 3]) + 2.0 * w * float(P[3, 4]) + float(P[4, 4]), 0.0)
+        else:
+            speed, var = float(bank.X[slot, 4]), max(float(bank.P[slot, 4, 4]), 0.0)
         tol = max(s.calibration_range * abs(w), s.offset_snap) + s.snap_sigmas * math.sqrt(var)
         # at the command, and told apart from a stopped wheel
         return abs(speed - w) <= tol < abs(speed)
