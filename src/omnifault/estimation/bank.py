@@ -149,6 +149,11 @@ class FilterBank:
             [k for k in PAIR_KINDS for _ in range(n - 1)] if self.pair_slots else []
         )
         B = self.B = B + len(self.pair_slots)
+        m = n - 1  # pair filters of one wheel: the same index in each kind's block
+        self._siblings: dict[int, list[int]] = {
+            k: [self.pair_slots[f * m + i % m] for f in range(len(PAIR_KINDS)) if f != i // m]
+            for i, k in enumerate(self.pair_slots)
+        }
         self._theta_var = np.array(
             [s.gamma_prior_std**2 if s.estimate_gamma else 0.0,
              s.offset_prior_std**2 if s.estimate_offset else 0.0]
@@ -300,9 +305,7 @@ class FilterBank:
 
     def pair_siblings(self, pair_slot: int) -> list[int]:
         """The other pair filters of the same wheel (the other kinds)."""
-        i = self.pair_slots.index(pair_slot)
-        m = self.n - 1
-        return [self.pair_slots[f * m + i % m] for f in range(len(PAIR_KINDS)) if f != i // m]
+        return self._siblings[pair_slot]
 
     def _write_models(self, models: list[tuple[tuple[int, ...], tuple[int, ...]]]) -> None:
         Mix = self._Mix

@@ -73,6 +73,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from omnifault.estimation._functions import mixes
 from omnifault.estimation.bank import BankStep, FilterBank
 from omnifault.estimation.bound import information_bound
 from omnifault.estimation.calibration import Calibration
@@ -576,10 +577,8 @@ class FaultDetector:
         w = float(self._w[first.slot - 1])
         if abs(w) < 2.0 * s.offset_snap or not self._watch.command_varied:
             return False
-        if bank.pair_slots:
-            x, P = bank.X[first.slot], bank.P[first.slot]
-            speed = float(x[3]) * w + float(x[4])
-            var = max(w * w * float(P[3, 3]) + 2.0 * w * float(P[3, 4]) + float(P[4, 4]), 0.0)
+        if mixes(self.params.n_wheels):
+            speed, var = self._wheel_speed(first.slot)
         else:
             speed, var = float(bank.X[slot, 4]), max(float(bank.P[slot, 4, 4]), 0.0)
         tol = max(s.calibration_range * abs(w), s.offset_snap) + s.snap_sigmas * math.sqrt(var)
@@ -592,12 +591,19 @@ class FaultDetector:
         of the command give or take ``calibration_range`` (and ``offset_snap``). The remaining
         wheels then explain the evidence: a second fault is not declared."""
         s = self.settings
+        w = float(self._w[slot - 1])
+        speed, var = self._wheel_speed(slot)
+        band = s.calibration_range * abs(w) + s.offset_snap
+        return abs(speed - w) - s.snap_sigmas * math.sqrt(var) <= band
+
+    def _wheel_speed(self, slot: int) -> tuple[float, float]:
+        """Speed ``g omega + o`` that hypothesis ``slot``'s filter gives its wheel at the current
+        command, and its variance."""
         x, P = self._bank.X[slot], self._bank.P[slot]
         w = float(self._w[slot - 1])
-        deficit = abs((float(x[3]) - 1.0) * w + float(x[4]))
+        speed = float(x[3]) * w + float(x[4])
         var = w * w * float(P[3, 3]) + 2.0 * w * float(P[3, 4]) + float(P[4, 4])
-        sd = math.sqrt(max(var, 0.0))
-        return deficit - s.snap_sigmas * sd <= s.calibration_range * abs(w) + s.offset_snap
+        return speed, max(var, 0.0)
 
     def _latch(self, slot: int, prob: float) -> None:
         """Latch the decision of hypothesis ``slot`` (probability ``prob``)."""
