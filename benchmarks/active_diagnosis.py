@@ -3,8 +3,13 @@
 Usage::
 
     python benchmarks/active_diagnosis.py [--quick] [--seeds 20] [--profiles default,fast]
-        [--mujoco-seeds 0] [--blind-seeds 10] [--probe-runs 207] [--healthy-seeds 20]
-        [--repeats 5] [--skip-cost] [--out benchmarks/results/active_diagnosis.json]
+        [--mujoco-seeds 0] [--blind-seeds 10] [--probe-runs 207] [--probe-plants nominal]
+        [--probe-variants default] [--preset omni3] [--other-seeds 3]
+        [--healthy-seeds 20] [--repeats 5] [--skip-cost]
+        [--out benchmarks/results/active_diagnosis.json]
+
+A count of 0 (``--seeds``, ``--blind-seeds``, ``--probe-runs``, ``--other-seeds``,
+``--healthy-seeds``) leaves that section out.
 
 Every self-test is :func:`omnifault.sim.self_test` (the self-test that ``navigator:
 {self_test: true}`` runs before departure) on the scenario ``healthy`` with the fault and the
@@ -33,12 +38,18 @@ Probing inside missions (:func:`probing_blind_start`, ``navigator: {probing: aut
 whose first leg runs along that wheel's axle (the leg that does not turn it; the second leg
 turns 90 deg), seeds spread over the nine cases, with the detector of each profile (``fast``:
 without the allowance for motor lag): the diagnosis time after onset (median / p95), right
-wheel and right kind, the time spent probing and the probe's open-loop excursion. Its cost
-on healthy missions (:func:`probing_cost`): the same blind-start missions without a fault and
-the ``healthy`` scenario, with and without probing: arrival time ratio, false alarms,
-simulated hours and the largest distance of the probing run's true path from the passive
-run's (beside it, the same distance between two passive runs of different seeds: the noise
-floor of that measure). Last, what the blindness watch costs per control step
+wheel and right kind, the time spent probing and the probe's open-loop excursion; on the
+plant cells of ``--probe-plants`` (``nominal`` by default; ``calibration``, ``lag``,
+``mujoco`` drawn per run as in the self-test grid) and with the probe designs of
+``--probe-variants`` (:data:`PROBE_VARIANTS`), on the robot of ``--preset`` (``omni3``;
+``omni4-x``, ``omni4-plus``, ``mecanum4``; report keys
+``[preset/]profile[/plant][/variant]``). Its cost on healthy missions (:func:`probing_cost`):
+the same blind-start missions without a fault and the ``healthy`` scenario, with and without
+probing: arrival time ratio, false alarms, simulated hours, the largest distance of the probing
+run's true path from the passive run's (beside it, the same distance between two passive runs
+of different seeds: the noise floor of that measure) and the largest heading difference at
+the same times. What a spell costs the decision on another wheel that fails during it
+(:func:`probing_other_wheel`). Last, what the blindness watch costs per control step
 (:func:`blindness_cost`).
 """
 
@@ -61,7 +72,7 @@ from output import load_average, write_report  # noqa: E402
 from omnifault.config import NavigatorSettings, load_scenario, scenario_from_dict  # noqa: E402
 from omnifault.estimation import FaultDetector  # noqa: E402
 from omnifault.estimation.blindness import detector_forecast, rollout  # noqa: E402
-from omnifault.model import RobotParams  # noqa: E402
+from omnifault.model import PRESETS, RobotParams  # noqa: E402
 from omnifault.sim import Simulator, self_test  # noqa: E402
 
 KINDS = ("locked", "stuck", "partial")
@@ -72,6 +83,14 @@ PROFILES: dict[str, dict[str, Any]] = {
     "default": {"probe": {}, "estimator": {}},
     "fast": {"probe": {"duration_s": 1.0, "hold_steps": 1},
              "estimator": {"command_change_noise": 0.0}},
+}
+#: Probe designs of the blind start with probing (``navigator.mission_probe`` overrides):
+#: the default, the default within 5 deg, and the wave on the blind wheel alone within 5 deg
+#: over two periods (the design before the corner wave).
+PROBE_VARIANTS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "heading-5": {"max_heading_deg": 5.0},
+    "wheel-5": {"direction": "wheel", "max_heading_deg": 5.0, "half_period_steps": 2},
 }
 #: The blind start: first leg along the body x axis (wheel 1 does not turn), then along y.
 BLIND_WAYPOINTS = [[3.0, 0.0], [3.0, 2.0]]
@@ -198,9 +217,11 @@ def blind_start(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
 
 def first_leg_along_axle(params: RobotParams, wheel: int) -> list[list[float]]:
     """Waypoints of a blind start for ``wheel`` (1-based) from the origin at heading 0: 3 m
-    along the wheel's axle (the direction it does not turn), then 2 m at 90 deg to it."""
-    a = math.radians(params.wheel_angles_deg[wheel - 1])
-    c, s = math.cos(a), math.sin(a)
+    along the wheel's axle (the direction it does not turn: the normal of its row of the wheel
+    matrix; for an omni wheel at angle ``a``, ``(cos a, sin a)``), then 2 m at 90 deg to it."""
+    row = np.asarray(params.S_body, dtype=float)[wheel - 1]
+    n = math.hypot(row[0], row[1])
+    c, s = float(row[1] / n), float(-row[0] / n)
     p1 = [3.0 * c, 3.0 * s]
     return [[round(p1[0], 6), round(p1[1], 6)],
             [round(p1[0] - 2.0 * s, 6), round(p1[1] + 2.0 * c, 6)]]  # fmt: skip
@@ -208,10 +229,16 @@ def first_leg_along_axle(params: RobotParams, wheel: int) -> list[list[float]]:
 
 def _blind_scenario(
     wheel: int, faults: list[dict[str, Any]], probing: str, seed: int,
-    estimator: dict[str, Any] | None = None,
+    estimator: dict[str, Any] | None = None, plant: dict[str, Any] | None = None,
+    probe: dict[str, Any] | None = None, preset: str = "omni3",
 ) -> Any:
     d = load_scenario("healthy").model_dump(mode="json")
+    if preset != "omni3":
+        d["robot"] = {"preset": preset}
     d["estimator"].update(estimator or {})
+    d["navigator"]["mission_probe"].update(probe or {})
+    if plant is not None:
+        d["plant"] = plant
     params = scenario_from_dict(d).robot_params()
     d.update(waypoints=first_leg_along_axle(params, wheel), start=[0.0, 0.0, 0.0],
              duration=40.0, faults=faults)  # fmt: skip
@@ -230,19 +257,31 @@ def _path_gap(q: np.ndarray, ref: np.ndarray) -> float:
     return float(np.sqrt(((q[:, None, :] - near) ** 2).sum(axis=2)).min(axis=1).max())
 
 
+def _heading_gap_deg(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest heading difference [deg] of two runs at the same times (over the shorter)."""
+    n = min(len(a), len(b))
+    return float(np.degrees(np.max(np.abs(np.remainder(a[:n] - b[:n] + np.pi, 2 * np.pi)
+                                          - np.pi))))  # fmt: skip
+
+
 def probing_blind_start(
-    runs: int, sim: Simulator | None = None, estimator: dict[str, Any] | None = None
+    runs: int, sim: Simulator | None = None, estimator: dict[str, Any] | None = None,
+    plant: str = "nominal", probe: dict[str, Any] | None = None, preset: str = "omni3",
 ) -> dict[str, Any]:
     """Each wheel locked / stuck / partial at t = 0 on its blind first leg, ``runs`` runs
     spread over the nine cases (seed = run index), each with and without probing; the
-    ``estimator`` block changed by ``estimator`` (a profile's)."""
+    ``estimator`` block changed by ``estimator`` (a profile's), on the ``plant`` cell (drawn
+    per run as in the self-test grid), the probe's settings changed by ``probe``, on the robot
+    ``preset``."""
     sim = sim or Simulator()
-    cases = [(label, faults[0]) for label, faults in fault_cases() if faults]
+    n = RobotParams.preset(preset).n_wheels
+    cases = [(label, faults[0]) for label, faults in fault_cases(n) if faults]
     rows = []
     for i in range(runs):
         label, f = cases[i % len(cases)]
+        block = plant_for(plant, np.random.default_rng([i, PLANTS.index(plant), 1]))
         for probing in ("auto", "off"):
-            sc = _blind_scenario(f["wheel"], [f], probing, i, estimator)
+            sc = _blind_scenario(f["wheel"], [f], probing, i, estimator, block, probe, preset)
             m = sim.run(sc, seed=i).metrics
             det = m.detection
             rows.append({
@@ -283,6 +322,39 @@ def probing_blind_start(
     return out
 
 
+def probing_other_wheel(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
+    """What a spell costs a fault it is not probing for: wheel 1's blind start (first leg along
+    body x, probed for wheel 1) with wheel 2 or 3 locked at 0.3-2.4 s (every 0.3 s), ``seeds``
+    seeds, without probing and with each probe design of :data:`PROBE_VARIANTS`: the delay
+    of that (visible) wheel's decision, and its excess over the same run without probing."""
+    sim = sim or Simulator()
+    onsets = [round(0.3 * k, 1) for k in range(1, 9)]
+    designs: dict[str, tuple[str, dict[str, Any]]] = {"off": ("off", {})}
+    designs |= {v: ("auto", p) for v, p in PROBE_VARIANTS.items()}
+    delays: dict[str, list[float]] = {k: [] for k in designs}
+    for seed in range(seeds):
+        for wheel in (2, 3):
+            for t0 in onsets:
+                f = [{"wheel": wheel, "time": t0, "kind": "locked"}]
+                for name, (probing, probe) in designs.items():
+                    sc = _blind_scenario(1, f, probing, seed, probe=probe)
+                    det = sim.run(sc, seed=seed).metrics.detection
+                    right = det.wheel == wheel and det.delay_s is not None
+                    delays[name].append(det.delay_s if right else math.inf)
+    off = np.array(delays["off"])
+    out: dict[str, Any] = {"runs": len(off), "onsets_s": onsets}
+    for name, d in delays.items():
+        a = np.array(d)
+        out[name] = {
+            "delay_median_s": float(np.median(a)) if a.size else None,
+            "delay_p95_s": float(np.percentile(a, 95)) if a.size else None,
+            "missed": int((~np.isfinite(a)).sum()),
+            "excess_median_s": float(np.median(a - off)) if a.size else None,
+            "excess_max_s": float(np.max(a - off)) if a.size else None,
+        }
+    return out
+
+
 def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
     """Healthy missions with and without probing (same seed): the three blind-start missions
     and the ``healthy`` scenario, ``seeds`` seeds each."""
@@ -309,13 +381,17 @@ def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
                 "collisions": [mo.collisions, mf.collisions],
                 "probing_s": mo.detection.probing_s,
                 "excursion_m": mo.detection.probe_excursion_m,
+                "heading_deg": mo.detection.probe_heading_deg,
                 "path_gap_m": _path_gap(on.q_true[:, :2], off.q_true[:, :2]),
+                "heading_gap_deg": _heading_gap_deg(on.q_true[:, 2], off.q_true[:, 2]),
                 "passive_gap_m": _path_gap(
                     off.q_true[:, :2],
                     sim.run(make("off"), seed=seed + 10_000).q_true[:, :2],
                 ) if seed < 3 else None,
                 "sim_s": [float(on.t[-1]), float(off.t[-1])],
             })
+    if not rows:
+        return {"missions": 0, "rows": []}
     ratio = [r["time_to_goal_s"][0] / r["time_to_goal_s"][1] for r in rows
              if None not in r["time_to_goal_s"]]  # fmt: skip
     return {
@@ -328,7 +404,10 @@ def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
         "sim_hours": [sum(r["sim_s"][i] for r in rows) / 3600 for i in (0, 1)],
         "probing_median_s": float(np.median([r["probing_s"] or 0.0 for r in rows])),
         "excursion_max_m": max((r["excursion_m"] or 0.0) for r in rows),
+        "heading_max_deg": max((r["heading_deg"] or 0.0) for r in rows),
+        "heading_gap_max_deg": max(r["heading_gap_deg"] for r in rows),
         "path_gap_max_m": max(r["path_gap_m"] for r in rows),
+        "path_gap_p95_m": float(np.percentile([r["path_gap_m"] for r in rows], 95)),
         "passive_gap_max_m": max(r["passive_gap_m"] for r in rows
                                  if r["passive_gap_m"] is not None),  # fmt: skip
         "rows": rows,
@@ -385,8 +464,9 @@ def print_grid(profile: str, grid: dict[str, Any]) -> None:
               f"{s['heading_max_deg']:8.1f}")  # fmt: skip
 
 
-def print_probing(profile: str, pb: dict[str, Any]) -> None:
-    print(f"\nprobing inside the mission, blind start, detector of profile {profile}, "
+def print_probing(key: str, pb: dict[str, Any]) -> None:
+    print(f"\nprobing inside the mission, blind start, {key} ([robot/]detector profile[/plant]"
+          "[/probe design]), "
           f"{pb['runs']} runs (each wheel locked / stuck / partial at t = 0, first leg along "
           "its axle)")  # fmt: skip
     print(f"{'':8s} {'delay med':>9s} {'p95':>6s} {'undet':>5s} {'wheel':>6s} {'kind':>6s} "
@@ -413,6 +493,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--blind-seeds", type=int, default=10, help="seeds of the blind start")
     ap.add_argument("--probe-runs", type=int, default=207,
                     help="blind-start runs with and without probing (default 207)")
+    ap.add_argument("--probe-plants", default="nominal",
+                    help="plant cells of the blind start with probing (comma list of "
+                    f"{', '.join(PLANTS)}; default nominal)")
+    ap.add_argument("--probe-variants", default="default",
+                    help="probe designs of the blind start with probing (comma list of "
+                    f"{', '.join(PROBE_VARIANTS)}; default: default)")
+    ap.add_argument("--preset", default="omni3", choices=sorted(PRESETS),
+                    help="robot of the blind start with probing (default omni3)")
+    ap.add_argument("--other-seeds", type=int, default=3,
+                    help="seeds of another wheel failing during a spell (16 onsets each)")
     ap.add_argument("--healthy-seeds", type=int, default=20,
                     help="seeds of each healthy mission with and without probing")
     ap.add_argument("--repeats", type=int, default=5, help="missions per blindness cost")
@@ -423,12 +513,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for p in profiles:
         if p not in PROFILES:
             ap.error(f"--profiles: {p!r} is not one of {', '.join(PROFILES)}")
+    probe_plants = [p for p in a.probe_plants.split(",") if p]
+    for p in probe_plants:
+        if p not in PLANTS:
+            ap.error(f"--probe-plants: {p!r} is not one of {', '.join(PLANTS)}")
+    variants = [v for v in a.probe_variants.split(",") if v]
+    for v in variants:
+        if v not in PROBE_VARIANTS:
+            ap.error(f"--probe-variants: {v!r} is not one of {', '.join(PROBE_VARIANTS)}")
     seeds = 3 if a.quick else a.seeds
     plants = ["nominal", "lag"] if a.quick else ["nominal", "calibration", "lag"]
     t0 = time.perf_counter()
     report: dict[str, Any] = {"load_average_start": load_average(), "seeds": seeds,
                               "profiles": {}}  # fmt: skip
-    for p in profiles:
+    for p in profiles if seeds > 0 else []:
         grid = run_grid(p, plants, seeds)
         if a.mujoco_seeds > 0 and not a.quick:
             grid |= run_grid(p, ["mujoco"], a.mujoco_seeds)
@@ -436,27 +534,49 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         print_grid(p, grid)
     blind = blind_start(2 if a.quick else a.blind_seeds)
     report["blind_start"] = blind
-    print(f"\nblind start (wheel 1 locked at t = 0, first leg along body x), {blind['runs']} runs: "
-          f"isolated {blind['detected_right']}, delay median {_fmt(blind['delay_median_s'])} s "
-          f"(max {_fmt(blind['delay_max_s'])}), wheel 1 blind {_fmt(blind['blind_median_s'])} s "
-          f"(median); self-test before departure right {blind['self_test_right']}")  # fmt: skip
+    if blind["runs"]:
+        print(f"\nblind start (wheel 1 locked at t = 0, first leg along body x), {blind['runs']} "
+              f"runs: isolated {blind['detected_right']}, delay median "
+              f"{_fmt(blind['delay_median_s'])} s (max {_fmt(blind['delay_max_s'])}), wheel 1 "
+              f"blind {_fmt(blind['blind_median_s'])} s (median); self-test before departure "
+              f"right {blind['self_test_right']}")  # fmt: skip
     report["probing_blind_start"] = {}
-    for profile in profiles:
-        pb = probing_blind_start(9 if a.quick else a.probe_runs,
-                                 estimator=PROFILES[profile]["estimator"])  # fmt: skip
-        report["probing_blind_start"][profile] = pb
-        print_probing(profile, pb)
+    for profile in profiles if (9 if a.quick else a.probe_runs) > 0 else []:
+        for cell in probe_plants:
+            for v in variants:
+                pb = probing_blind_start(9 if a.quick else a.probe_runs,
+                                         estimator=PROFILES[profile]["estimator"], plant=cell,
+                                         probe=PROBE_VARIANTS[v], preset=a.preset)  # fmt: skip
+                key = "/".join([a.preset] * (a.preset != "omni3") + [profile]
+                               + [cell] * (cell != "nominal") + [v] * (v != "default"))  # fmt: skip
+                report["probing_blind_start"][key] = pb
+                print_probing(key, pb)
+    ow = probing_other_wheel(1 if a.quick else a.other_seeds)
+    report["probing_other_wheel"] = ow
+    if ow["runs"]:
+        print(f"\nanother wheel (2 or 3) locked during wheel 1's spell, {ow['runs']} runs: "
+              "decision delay median / p95 [s], excess over the run without probing "
+              "median / max [s]")
+        for name in ["off", *PROBE_VARIANTS]:
+            o = ow[name]
+            print(f"  {name:10s} {o['delay_median_s']:5.2f} {o['delay_p95_s']:5.2f}   "
+                  f"{o['excess_median_s']:5.2f} {o['excess_max_s']:5.2f}  missed {o['missed']}")
     pc = probing_cost(1 if a.quick else a.healthy_seeds)
     report["probing_cost"] = pc
-    print(f"healthy missions with / without probing: {pc['missions']} pairs, "
-          f"{pc['sim_hours'][0]:.2f} / {pc['sim_hours'][1]:.2f} h simulated, completed "
-          f"{pc['completed'][0]} / {pc['completed'][1]}, false alarms {pc['false_alarms'][0]} / "
-          f"{pc['false_alarms'][1]}, collisions {pc['collisions'][0]} / {pc['collisions'][1]}, "
-          f"arrival ratio median {_fmt(pc['arrival_ratio_median'], 3)} max "
-          f"{_fmt(pc['arrival_ratio_max'], 3)}, probing {pc['probing_median_s']:.1f} s (median), "
-          f"path gap max {100 * pc['path_gap_max_m']:.1f} cm (two passive runs: "
-          f"{100 * pc['passive_gap_max_m']:.1f} cm), open-loop excursion max "
-          f"{100 * pc['excursion_max_m']:.1f} cm")  # fmt: skip
+    if pc["missions"]:
+        print(f"healthy missions with / without probing: {pc['missions']} pairs, "
+              f"{pc['sim_hours'][0]:.2f} / {pc['sim_hours'][1]:.2f} h simulated, completed "
+              f"{pc['completed'][0]} / {pc['completed'][1]}, false alarms "
+              f"{pc['false_alarms'][0]} / {pc['false_alarms'][1]}, collisions "
+              f"{pc['collisions'][0]} / {pc['collisions'][1]}, arrival ratio median "
+              f"{_fmt(pc['arrival_ratio_median'], 3)} max {_fmt(pc['arrival_ratio_max'], 3)}, "
+              f"probing {pc['probing_median_s']:.1f} s (median), path gap p95 "
+              f"{100 * pc['path_gap_p95_m']:.1f} max {100 * pc['path_gap_max_m']:.1f} cm (two "
+              "passive runs: "
+              f"{100 * pc['passive_gap_max_m']:.1f} cm), heading at most "
+              f"{pc['heading_gap_max_deg']:.1f} deg from the passive run's, excursion of the "
+              f"extra commands max {100 * pc['excursion_max_m']:.1f} cm and "
+              f"{pc['heading_max_deg']:.1f} deg")  # fmt: skip
     if not a.skip_cost:
         cost = blindness_cost(1 if a.quick else a.repeats)
         report["blindness_cost"] = cost

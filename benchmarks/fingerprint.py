@@ -5,15 +5,14 @@ variants (free and stuck wheels, a plant with slip, lag and calibration errors, 
 and lists every run whose metrics (minus the timing fields) or trajectory (minus the timing
 columns) differ, bit for bit. Exit code 1 when one differs.
 
-``benchmarks/fingerprints.json`` was recorded after probing inside missions (navigator
-``probing: auto``, a ``probing`` column in the trajectory), the failed-wheel model of bases with
-more than three wheels, its second-fault rules and recovery gate. Probing changes the runs by
-design (every trajectory gains the column; missions with a blind leg probe it). Against
-fingerprints recorded on the commit before the second-fault rules (d67a8ed), every run was
-identical except three four-wheel double faults (``mecanum-double-free`` fault-aware and
-unaware, ``omni4x-double-locked`` fault-aware): every three-wheel run kept its bits. Bits are
-those of one machine: numpy's and the compiler's vector kernels can differ in the last bit
-between CPUs, so record a reference on the machine that checks it.
+``benchmarks/fingerprints.json`` was recorded after the corner wave of probing inside missions
+(a rotation and a translation along the blind wheel's drive direction, 30 deg, four periods per
+half period) and the ``probe_heading_deg`` detection field: every run differs from the file
+before (the new field is in every ``metrics.json``; missions with a blind leg probe it
+differently); the gate that keeps probing off while a mover's forecast comes near changed three
+of them again (``crowd``, ``crowd-fault``, ``overtaking`` fault-aware). Bits are those of one
+machine: numpy's and the compiler's vector kernels can differ in the last bit between CPUs, so
+record a reference on the machine that checks it.
 """
 
 from __future__ import annotations

@@ -107,9 +107,11 @@ def test_bank_variances_forecast_the_command_change_noise() -> None:
 def test_closed_loop_records_blind_time() -> None:
     """On a mission whose first leg runs along body x, wheel 1 is counted blind for most of
     that leg and the other wheels hardly; ``blind_every: 1`` and the default agree to within
-    the forecast period."""
+    the forecast period. Without probing: a probe's rotation makes the planner turn back,
+    which turns wheel 1 (the plan is then not blind while it does)."""
     d = load_scenario("healthy").model_dump(mode="json")
     d.update(waypoints=[[3.0, 0.0]], start=[0.0, 0.0, 0.0], duration=20.0)
+    d["navigator"]["probing"] = "off"
     sim = Simulator()
     m = sim.run(scenario_from_dict(d)).metrics
     blind = m.detection.blind_s

@@ -146,10 +146,17 @@ def test_four_wheels_campaign_validates_and_samples() -> None:
 
 
 
+#: The mission probe the recorded runs were recorded with (the wheel-alone wave within 5 deg):
+#: a recorded run replays its input, and the probe is part of it.
+RECORDED_PROBE = {"direction": "wheel", "max_heading_deg": 5.0, "half_period_steps": 2}
+
+
 def _recorded_run(benchmark_module, row: dict[str, Any]) -> Any:
     fw = benchmark_module("four_wheels")
     row = {"kind": "fault", "pose_std": [0.01, 0.01, 0.01]} | row
-    return Simulator().run(scenario_from_dict(fw.scenario_of(row)), controller="fault-aware")
+    d = fw.scenario_of(row)
+    d.setdefault("navigator", {})["mission_probe"] = RECORDED_PROBE
+    return Simulator().run(scenario_from_dict(d), controller="fault-aware")
 
 
 def test_two_locked_wheels_are_not_taken_for_a_pair_with_a_free_one(benchmark_module) -> None:
@@ -175,7 +182,9 @@ def test_two_free_wheels_are_not_stopped_as_two_held_ones(benchmark_module) -> N
     6.9 s later, decided first (as stuck). Both wheels held fitted as well as the pair at the
     second decision and the robot was stopped as uncontrollable. The pair filters now start
     from the second-fault filter's pose, and the stop waits up to 1 s for the pair: two free
-    wheels, the mission completed."""
+    wheels, the mission completed. (Without probing, or with the default corner wave, whose
+    spell at 16.2-17.0 s changes what follows, this run is stopped as two stuck wheels: the
+    free-first double faults the four-wheel benchmark counts among its misses.)"""
     res = _recorded_run(benchmark_module, {
         "run": 241, "preset": "mecanum4", "mission": "paper",
         "faults": [{"wheel": 4, "time": 9.09, "kind": "free"},

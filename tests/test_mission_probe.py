@@ -1,5 +1,6 @@
-"""Probing inside a mission (:mod:`omnifault.runtime.mission_probe`): the amplitude keeps a
-healthy robot's extra motion within the bounds on every preset geometry; a blind-start locked
+"""Probing inside a mission (:mod:`omnifault.runtime.mission_probe`): the wave keeps a
+healthy robot's extra motion within the bounds on every preset geometry and, in the corner
+direction, turns the blind wheel faster than any other twist within them; a blind-start locked
 wheel is found fast with probing and slowly without; a healthy mission with probing raises no
 alarm and arrives about when it would without."""
 
@@ -19,12 +20,13 @@ from omnifault.config import (
     load_scenario,
     scenario_from_dict,
 )
-from omnifault.model import RobotParams, step_exact
+from omnifault.model import RobotParams, body_twist, step_exact
 from omnifault.runtime.mission_probe import (
+    CORNER_TRANSLATION_SHARE,
     half_period_excursion,
     probe_amplitude,
     probe_sequence,
-    wheel_column,
+    probe_vector,
 )
 from omnifault.sim import Simulator
 
@@ -32,64 +34,91 @@ PRESETS = ("omni3", "omni4-x", "mecanum4")
 
 
 def _within(params: RobotParams, dt: float, s: MissionProbeSettings) -> None:
-    """Every wheel's amplitude respects the speed limit and both bounds over a half period,
-    and one of the three limits is reached (the amplitude is the largest allowed)."""
+    """Every wheel's wave respects the speed limits and both bounds over a half period, one of
+    the limits is reached (the wave is the largest allowed), and a corner wave turns its wheel
+    at least as fast as any twist within the same bounds and limits."""
+    D, H = s.margin * s.max_displacement_m, s.margin * math.radians(s.max_heading_deg)
+    hold = s.half_period_steps * dt
+    lim = np.asarray(params.wheel_speed_limits)
+    S = np.asarray(params.S_body) / params.wheel_radius
+    rng = np.random.default_rng(0)
     for j in range(1, params.n_wheels + 1):
-        a = probe_amplitude(params, j, dt, s)
-        assert 0 < a <= params.wheel_speed_limits[j - 1] + 1e-12
-        disp, head = half_period_excursion(params, j, a, dt, s.half_period_steps)
-        D, H = s.margin * s.max_displacement_m, s.margin * math.radians(s.max_heading_deg)
+        v = probe_vector(params, j, dt, s)
+        assert v[j - 1] > 0 and (np.abs(v) <= lim + 1e-9).all()
+        disp, head = half_period_excursion(params, v, dt, s.half_period_steps)
         assert disp <= D * (1 + 1e-9) and head <= H * (1 + 1e-9)
-        c = wheel_column(params, j)
-        hold = s.half_period_steps * dt
-        # the analytic excursion |c| a h dt reaches a bound (the exact step's chord is shorter)
-        tight = [math.hypot(c[0], c[1]) * a * hold / D, abs(c[2]) * a * hold / H,
-                 a / params.wheel_speed_limits[j - 1]]  # fmt: skip
+        tw = body_twist(params, v)
+        # the analytic excursion |twist| h dt reaches a bound (the exact step's chord is shorter)
+        tight = [math.hypot(tw[0], tw[1]) * hold / D, abs(tw[2]) * hold / H,
+                 float(np.max(np.abs(v) / lim))]  # fmt: skip
         assert max(tight) == pytest.approx(1.0)
+        if s.direction == "wheel":
+            assert np.count_nonzero(v) == 1
+            continue
+        # random twists within the corner's bounds, scaled into the limits: none turns wheel j
+        # faster
+        xy = rng.normal(size=(200, 2))
+        radius = CORNER_TRANSLATION_SHARE * D / hold * rng.uniform(0, 1, (200, 1))
+        xy *= radius / np.linalg.norm(xy, axis=1)[:, None]
+        t = np.column_stack([xy, rng.uniform(-H / hold, H / hold, 200)])
+        w = t @ S.T
+        w *= np.minimum(1.0, np.min(lim / np.maximum(np.abs(w), 1e-12), axis=1))[:, None]
+        assert (w[:, j - 1] <= v[j - 1] + 1e-9).all()
 
 
+@pytest.mark.parametrize("direction", ["corner", "wheel"])
 @pytest.mark.parametrize("name", PRESETS)
-def test_amplitude_respects_the_bounds_on_every_preset(name: str) -> None:
+def test_wave_respects_the_bounds_on_every_preset(name: str, direction: str) -> None:
     params = RobotParams.preset(name)
-    _within(params, 0.1, MissionProbeSettings())
-    # omni3, default bounds: the translation bound binds, margin * 3 cm / (r * 2/3 * 0.2 s)
+    s = MissionProbeSettings(direction=direction)
+    _within(params, 0.1, s)
+    # omni3, wheel alone, default bounds: the translation bound binds, margin * 3 cm / (r *
+    # 2/3 * h dt); the corner adds the rotation's share and turns the other wheels too
     if name == "omni3":
-        m = MissionProbeSettings().margin
-        assert probe_amplitude(params, 1, 0.1) == pytest.approx(m * 0.03 / (0.05 * 2 / 3 * 0.2))
+        h = s.half_period_steps * 0.1
+        a = s.margin * 0.03 / (0.05 * 2 / 3 * h)
+        assert probe_amplitude(params, 1, 0.1) == pytest.approx(a)
+        if direction == "corner":
+            b = s.margin * math.radians(s.max_heading_deg) * 0.2 / (0.05 * h)
+            v = probe_vector(params, 1, 0.1, s)
+            assert v[0] == pytest.approx(CORNER_TRANSLATION_SHARE * a * 2 / 3 + b)
+            assert v[1] == pytest.approx(v[2])
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
-    st.sampled_from(PRESETS),
-    st.floats(0.005, 0.2), st.floats(0.5, 20.0), st.floats(0.1, 1.0),
+    st.sampled_from(PRESETS), st.sampled_from(["corner", "wheel"]),
+    st.floats(0.005, 0.2), st.floats(0.5, 45.0), st.floats(0.1, 1.0),
     st.integers(1, 10), st.sampled_from([0.02, 0.05, 0.1]),
 )
-def test_amplitude_respects_the_bounds_over_random_settings(
-    name: str, disp: float, head: float, margin: float, h: int, dt: float
+def test_wave_respects_the_bounds_over_random_settings(
+    name: str, direction: str, disp: float, head: float, margin: float, h: int, dt: float
 ) -> None:
     s = MissionProbeSettings(max_displacement_m=disp, max_heading_deg=head, margin=margin,
-                             half_period_steps=h)  # fmt: skip
+                             half_period_steps=h, direction=direction)  # fmt: skip
     _within(RobotParams.preset(name), dt, s)
 
 
+@pytest.mark.parametrize("direction", ["corner", "wheel"])
 @pytest.mark.parametrize("name", PRESETS)
-def test_probe_sequence_returns_a_healthy_robot_to_its_start(name: str) -> None:
+def test_probe_sequence_returns_a_healthy_robot_to_its_start(name: str, direction: str) -> None:
     params = RobotParams.preset(name)
-    s = MissionProbeSettings()
-    wheels = list(range(1, params.n_wheels + 1))
-    amps = [probe_amplitude(params, j, 0.1, s) for j in wheels]
+    s = MissionProbeSettings(direction=direction)
+    vectors = [probe_vector(params, j, 0.1, s) for j in range(1, params.n_wheels + 1)]
     h = s.half_period_steps
-    U = probe_sequence(wheels, amps, params.n_wheels, h, 4 * h * len(wheels))
-    # zero mean on every wheel, and the wheel angle never beyond a * h * dt
+    U = probe_sequence(vectors, h, 4 * h * len(vectors))
+    # zero mean on every wheel, and each wheel's extra angle never beyond h dt times its speed
     assert np.allclose(U.sum(axis=0), 0.0)
-    angle = np.cumsum(U, axis=0) * 0.1
-    assert (np.abs(angle) <= np.array(amps) * h * 0.1 + 1e-12).all()
+    for i, v in enumerate(vectors):
+        angle = np.cumsum(U[4 * h * i: 4 * h * (i + 1)], axis=0) * 0.1
+        assert (np.abs(angle) <= np.abs(v) * h * 0.1 + 1e-12).all()
     q = np.zeros(3)
-    peak = 0.0
+    peak = head = 0.0
     for u in U:
         q = step_exact(params, q, u, 0.1)
-        peak = max(peak, math.hypot(q[0], q[1]))
+        peak, head = max(peak, math.hypot(q[0], q[1])), max(head, abs(q[2]))
     assert peak <= s.margin * s.max_displacement_m * (1 + 1e-9)
+    assert head <= s.margin * math.radians(s.max_heading_deg) * (1 + 1e-9)
     assert np.allclose(q, 0.0, atol=1e-12)
 
 
@@ -97,7 +126,8 @@ def test_probing_settings_are_validated() -> None:
     d = load_scenario("healthy").model_dump(mode="json")
     assert d["navigator"]["probing"] == "auto"
     for bad in ({"probing": "sometimes"}, {"mission_probe": {"max_displacement_m": -0.1}},
-                {"mission_probe": {"half_period_steps": 1.5}}, {"mission_probe": {"amp": 1}}):
+                {"mission_probe": {"half_period_steps": 1.5}}, {"mission_probe": {"amp": 1}},
+                {"mission_probe": {"direction": "sideways"}}):
         e = dict(d, navigator=dict(d["navigator"], **bad))
         with pytest.raises(ScenarioError) as err:
             scenario_from_dict(e)
@@ -126,11 +156,21 @@ def test_blind_start_locked_wheel_is_found_fast_with_probing(sim: Simulator) -> 
     off = sim.run(_blind_start(f, "off"), seed=0).metrics.detection
     assert on.wheel == off.wheel == 1 and on.kind == off.kind == "locked"
     assert off.delay_s is not None and off.delay_s > 8.0  # found when the robot turns
-    assert on.delay_s is not None and on.delay_s < 2.5 and on.delay_s < off.delay_s / 4
+    assert on.delay_s is not None and on.delay_s <= 1.5 and on.delay_s < off.delay_s / 4
     assert off.probing_s == 0.0 and 0 < (on.probing_s or 0.0) <= on.delay_s
     # the extra commands as sent: the analytic bound (margin * 3 cm) up to the motion they
     # are added to
     assert on.probe_excursion_m is not None and on.probe_excursion_m <= 0.03
+
+
+def test_the_corner_wave_finds_a_blind_locked_wheel_sooner_than_the_wheel_alone(
+    sim: Simulator,
+) -> None:
+    f = [{"wheel": 1, "time": 0.0, "kind": "locked"}]
+    delay = {d: [sim.run(_blind_start(f, "auto", direction=d), seed=s).metrics.detection.delay_s
+                 for s in range(3)] for d in ("corner", "wheel")}  # fmt: skip
+    assert all(x is not None for v in delay.values() for x in v)
+    assert max(delay["corner"]) < min(delay["wheel"])  # type: ignore[type-var]
 
 
 def test_healthy_mission_with_probing_no_alarm_small_delay(sim: Simulator) -> None:

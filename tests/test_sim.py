@@ -26,7 +26,7 @@ ENCOUNTER_KEYS = ["moving_obstacles", "contacts", "contacts_unavoidable", "first
                   "min_clearance_moving_m"]
 DETECTION_KEYS = ["detected", "wheel", "time_s", "delay_s", "bound_s", "false_alarms", "kind",
                   "kind_confidence", "decisions", "rejected_samples", "calibration", "blind_s",
-                  "self_test", "probing_s", "probe_excursion_m"]
+                  "self_test", "probing_s", "probe_excursion_m", "probe_heading_deg"]
 SOLVER_KEYS = ["steps", "median_ms", "p95_ms", "max_ms", "failures", "fallbacks",
                "obstacles_considered_max", "obstacles_dropped_steps"]
 

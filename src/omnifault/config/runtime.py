@@ -39,15 +39,17 @@ class ProbeSettings(Strict):
 
 class MissionProbeSettings(Strict):
     """Probing inside a mission (:mod:`omnifault.runtime.mission_probe`): a zero-mean square wave
-    on a wheel the plan leaves the detector blind to, superimposed on the planned command."""
+    that turns a wheel the plan leaves the detector blind to, added to the planned command."""
 
     max_displacement_m: float = Field(
         0.03, gt=0, le=1.0,
         description="largest extra displacement the probe may give a healthy robot [m]",
     )
     max_heading_deg: float = Field(
-        5.0, gt=0, le=45.0,
-        description="largest extra heading change the probe may give a healthy robot [deg]",
+        30.0, gt=0, le=45.0,
+        description="largest extra heading change the probe may give a healthy robot [deg] "
+        "(a round robot's footprint does not turn with it; for a heading-sensitive payload 5 "
+        "with direction: wheel and half_period_steps: 2, at the cost of a slower diagnosis)",
     )
     margin: float = Field(
         0.6, gt=0, le=1.0,
@@ -55,8 +57,14 @@ class MissionProbeSettings(Strict):
         "planner's feedback on the displaced pose, the motor limits and calibration errors "
         "make the closed-loop excursion larger (measured up to 1.6 times on the blind start)",
     )
+    direction: Literal["corner", "wheel"] = Field(
+        "corner",
+        description="the wave's direction: corner, the body twist that turns the blind wheel "
+        "fastest within both bounds (its drive direction and a rotation); wheel, the blind "
+        "wheel alone",
+    )
     half_period_steps: int = Field(
-        2, ge=1, le=50, description="control periods of each half of the square wave"
+        4, ge=1, le=50, description="control periods of each half of the square wave"
     )
     blind_before_s: float = Field(
         0.2, ge=0, le=60.0,

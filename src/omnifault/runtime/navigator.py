@@ -612,14 +612,17 @@ class Navigator:
 
     def _obstacle_gap(self, x: FloatArray) -> float:
         """Distance [m] from the robot at ``x`` to the nearest obstacle's boundary inflated by
-        the footprint and the planner's obstacle margin (inf without obstacles); moving ones
-        where the tracker's forecast puts them now."""
+        the footprint and the planner's obstacle margin (inf without obstacles); for a moving
+        one the nearest the tracker's forecast brings it to ``x`` over its horizon (a mover
+        closing in from behind stops probing before it is near: the wave widens the detector's
+        allowance on every wheel, and an escape may need a fault decided at once)."""
         inflate = self.footprint_radius + self.planner.settings.obstacle_margin
         gaps = [math.hypot(x[0] - o.x, x[1] - o.y) - o.radius - inflate
                 for o in self._obstacles if not o.moving]  # fmt: skip
         fc = self._forecast
         if fc is not None:
-            d = np.hypot(fc.centres[:, 0, 0] - x[0], fc.centres[:, 0, 1] - x[1])
+            c = fc.centres
+            d = np.hypot(c[..., 0] - x[0], c[..., 1] - x[1]).min(axis=1)
             gaps.extend((d - fc.radii - inflate).tolist())
         elif any(o.moving for o in self._obstacles):
             return -math.inf  # moving obstacles not yet tracked: do not probe

@@ -25,6 +25,7 @@ forecast over its horizon (``set_obstacle_forecast``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -167,13 +168,16 @@ class BlindnessWatch(Protocol):
 @runtime_checkable
 class MissionProbing(Protocol):
     """A controller that probes inside a mission (:mod:`omnifault.runtime.mission_probe`):
-    time spent probing [s] and the largest open-loop excursion of its extra commands [m]."""
+    time spent probing [s] and the largest excursion of its extra commands [m] and [deg]."""
 
     @property
     def probing_s(self) -> float: ...
 
     @property
     def probe_excursion_m(self) -> float: ...
+
+    @property
+    def probe_heading_deg(self) -> float: ...
 
 
 @runtime_checkable
@@ -287,6 +291,11 @@ class NMPCController:
     def probe_excursion_m(self) -> float:
         """Largest open-loop displacement of the probe's extra commands over a spell [m]."""
         return 0.0 if self._nav is None else self._nav.probing.excursion_m
+
+    @property
+    def probe_heading_deg(self) -> float:
+        """Largest open-loop heading change of the probe's extra commands over a spell [deg]."""
+        return 0.0 if self._nav is None else math.degrees(self._nav.probing.heading_rad)
 
     @property
     def fault_case(self) -> str | None:

@@ -424,6 +424,7 @@ def _detection(
         blind_s=ctrl.blind_s if isinstance(ctrl, BlindnessWatch) else None, self_test=report,
         probing_s=ctrl.probing_s if isinstance(ctrl, MissionProbing) else None,
         probe_excursion_m=ctrl.probe_excursion_m if isinstance(ctrl, MissionProbing) else None,
+        probe_heading_deg=ctrl.probe_heading_deg if isinstance(ctrl, MissionProbing) else None,
     )
 
 

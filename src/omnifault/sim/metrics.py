@@ -53,8 +53,9 @@ class DetectionMetrics:
     say; :mod:`omnifault.estimation.blindness`), ``self_test`` the report of the self-test
     before departure (None when none ran; :class:`omnifault.runtime.SelfTestReport`).
     ``probing_s`` is the time the navigator spent probing inside the mission and
-    ``probe_excursion_m`` the largest open-loop displacement of the extra commands it sent
-    over a spell, on the healthy model (None: the controller does not probe;
+    ``probe_excursion_m`` / ``probe_heading_deg`` the largest open-loop displacement and
+    heading change of the extra commands it sent over a spell, on the healthy model, each
+    period's from the pose the robot had (None: the controller does not probe;
     :mod:`omnifault.runtime.mission_probe`).
     """
 
@@ -73,6 +74,7 @@ class DetectionMetrics:
     self_test: dict[str, Any] | None = None
     probing_s: float | None = None
     probe_excursion_m: float | None = None
+    probe_heading_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -272,20 +274,22 @@ def detection_metrics(
     self_test: dict[str, Any] | None = None,
     probing_s: float | None = None,
     probe_excursion_m: float | None = None,
+    probe_heading_deg: float | None = None,
 ) -> DetectionMetrics:
     """Score the detector's ``decisions`` against the true ``faults`` of the run.
 
     ``applicable=False`` (the oracle) reports detection as not applicable (``None``) but still
     counts false alarms; ``kind`` is the fault model the detector ended with (and
     ``kind_confidence`` its probability); ``events``, ``rejected_samples``, ``calibration``,
-    ``blind_s``, ``self_test``, ``probing_s`` and ``probe_excursion_m`` are the record,
+    ``blind_s``, ``self_test``, ``probing_s``, ``probe_excursion_m`` and
+    ``probe_heading_deg`` are the record,
     reported as they are.
     """
     score = score_detection(decisions, faults)
     record: dict[str, Any] = dict(
         decisions=list(events), rejected_samples=rejected_samples, calibration=calibration,
         blind_s=blind_s, self_test=self_test, probing_s=probing_s,
-        probe_excursion_m=probe_excursion_m,
+        probe_excursion_m=probe_excursion_m, probe_heading_deg=probe_heading_deg,
     )
     if not applicable and faults:
         return DetectionMetrics(detected=None, false_alarms=score.false_alarms, **record)
