@@ -57,7 +57,7 @@ from numpy.typing import NDArray
 from omnifault.config.runtime import MissionProbeSettings
 from omnifault.estimation import FaultDetector
 from omnifault.estimation.blindness import bank_wheel_variances, forecast_divergence
-from omnifault.model import RobotParams, body_twist, step_exact
+from omnifault.model import RobotParams, body_twist, inverse_kinematics, step_exact
 
 FloatArray = NDArray[np.float64]
 
@@ -128,8 +128,7 @@ def probe_vector(
         v = np.zeros(n)
         v[wheel - 1] = probe_amplitude(params, wheel, dt, s)
         return v
-    S = np.asarray(params.S_body, dtype=float) / params.wheel_radius  # wheel speeds per twist
-    row = S[wheel - 1]
+    row = np.asarray(params.S_body, dtype=float)[wheel - 1]  # wheel j's speed per body twist, x r
     hold = s.half_period_steps * dt
     twist = np.zeros(3)
     xy = math.hypot(row[0], row[1])
@@ -137,7 +136,7 @@ def probe_vector(
         twist[:2] = (CORNER_TRANSLATION_SHARE * s.margin * s.max_displacement_m / hold
                      * row[:2] / xy)  # fmt: skip
     twist[2] = math.copysign(s.margin * math.radians(s.max_heading_deg) / hold, row[2])
-    v = S @ twist
+    v = np.asarray(inverse_kinematics(params, 0.0, twist), dtype=float)
     lim = np.asarray(params.wheel_speed_limits, dtype=float)
     return v * min(1.0, float(np.min(lim / np.maximum(np.abs(v), 1e-12))))
 
@@ -160,9 +159,13 @@ def probe_sequence(
     """The extra commands (steps, n) [rad/s] of a spell from its first step: each wheel's
     vector (:func:`probe_vector`) in turn one cycle, ``+v`` for ``half_period_steps``, ``-v``
     for twice that, ``+v`` again."""
-    h = half_period_steps
-    return np.array([_sign(k, h) * np.asarray(vectors[(k // (4 * h)) % len(vectors)])
-                     for k in range(steps)])  # fmt: skip
+    return np.array([wave_step(vectors, half_period_steps, k) for k in range(steps)])
+
+
+def wave_step(vectors: Sequence[FloatArray], h: int, k: int) -> FloatArray:
+    """The extra command of step ``k`` of a spell (the prober's and :func:`probe_sequence`'s):
+    the vector of cycle ``k // 4h`` (in turn) times the sign of the wave ``+h, -2h, +h``."""
+    return _sign(k, h) * np.asarray(vectors[(k // (4 * h)) % len(vectors)], dtype=float)
 
 
 def _sign(k: int, h: int) -> float:
@@ -252,11 +255,8 @@ class MissionProber:
         elif tuple(blind) != self._wheels and self._k % (4 * s.half_period_steps) == 0:
             # the blind set changed: take the new one at the end of a cycle
             self._wheels = tuple(blind)
-        wheels = self._wheels
-        h = s.half_period_steps
-        i = (self._k // (4 * h)) % len(wheels)
-        sign = _sign(self._k, h)
-        out = sign * self._vector[wheels[i] - 1]
+        out = wave_step([self._vector[j - 1] for j in self._wheels], s.half_period_steps,
+                        self._k)
         self._poses.append(np.array(pose, dtype=float))
         self._k += 1
         self.record.probing_s += self.dt
@@ -290,8 +290,9 @@ class MissionProber:
         return True
 
     def sent(self, planned: FloatArray, sent: FloatArray) -> None:
-        """The planned and the sent command of a probing step: the open-loop displacement of
-        their difference since the spell started is recorded."""
+        """The planned and the sent command of a probing step: the displacement of their
+        difference since the spell started is recorded (each period's moved from the pose the
+        robot had at its start)."""
         self._sent.append(np.array(sent, dtype=float))
         # the planner aims its command from the pose the robot has, so what the probe adds
         # over a period is the motion of the difference from there
