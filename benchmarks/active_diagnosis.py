@@ -21,8 +21,10 @@ plant of the cell:
   lag drawn in 80..150 ms per seed), and ``mujoco`` (the physics plant) with
   ``--mujoco-seeds`` > 0;
 * profiles: ``default`` (the default probe: 3 s, three periods per leg, the detector as it
-  is, with its allowance for 150 ms of motor lag) and ``fast`` (1 s, one period per leg, the
-  detector without that allowance: ``estimator.command_change_noise: 0``).
+  is, with its allowance for 150 ms of motor lag and, on three wheels, the motor-lag
+  identification), ``fast`` (1 s, one period per leg, the detector without that allowance:
+  ``estimator.command_change_noise: 0``) and ``lag-on`` (the default with the motor-lag
+  identification on whatever the number of wheels: ``estimator.identify_motor_lag: true``).
 
 Per profile and cell: decided correctly (healthy for no fault, the right wheel for a fault;
 the kind separately), the time to the verdict (median / p95 / max of the runs that reached
@@ -83,6 +85,7 @@ PROFILES: dict[str, dict[str, Any]] = {
     "default": {"probe": {}, "estimator": {}},
     "fast": {"probe": {"duration_s": 1.0, "hold_steps": 1},
              "estimator": {"command_change_noise": 0.0}},
+    "lag-on": {"probe": {}, "estimator": {"identify_motor_lag": True}},
 }
 #: Probe designs of the blind start with probing (``navigator.mission_probe`` overrides):
 #: the default, the default within 5 deg, and the wave on the blind wheel alone within 5 deg
@@ -488,7 +491,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--quick", action="store_true",
                     help="3 seeds, nominal and lag, 2 blind, 9 probing runs, 1 healthy seed")
     ap.add_argument("--seeds", type=int, default=20, help="seeds per cell (default 20)")
-    ap.add_argument("--profiles", default="default,fast", help="default, fast (comma list)")
+    ap.add_argument("--profiles", default="default,fast",
+                    help="default, fast, lag-on (comma list)")
     ap.add_argument("--mujoco-seeds", type=int, default=0, help="seeds of the MuJoCo cells")
     ap.add_argument("--blind-seeds", type=int, default=10, help="seeds of the blind start")
     ap.add_argument("--probe-runs", type=int, default=207,

@@ -5,12 +5,12 @@ variants (free and stuck wheels, a plant with slip, lag and calibration errors, 
 and lists every run whose metrics (minus the timing fields) or trajectory (minus the timing
 columns) differ, bit for bit. Exit code 1 when one differs.
 
-``benchmarks/fingerprints.json`` was recorded after the corner wave of probing inside missions
-(a rotation and a translation along the blind wheel's drive direction, 30 deg, four periods per
-half period) and the ``probe_heading_deg`` detection field: every run differs from the file
-before (the new field is in every ``metrics.json``; missions with a blind leg probe it
-differently); the gate that keeps probing off while a mover's forecast comes near changed three
-of them again (``crowd``, ``crowd-fault``, ``overtaking`` fault-aware). Bits are those of one
+``benchmarks/fingerprints.json`` was recorded after the motor-lag identification
+(:mod:`omnifault.estimation.lag`): every run's metrics differ from the file before (the new
+``calibration.motor_lag_s`` field); the trajectories of 54 of the 72 runs are bit for bit those
+before (every oracle and unaware run, and the four-wheel ones, where the identification is
+off), the 18 fault-aware runs on three wheels that probe a blind leg differ (their probing steps
+are judged with the identified lag). Bits are those of one
 machine: numpy's and the compiler's vector kernels can differ in the last bit between CPUs, so
 record a reference on the machine that checks it.
 """

@@ -173,6 +173,27 @@ def test_the_corner_wave_finds_a_blind_locked_wheel_sooner_than_the_wheel_alone(
     assert max(delay["corner"]) < min(delay["wheel"])  # type: ignore[type-var]
 
 
+def test_the_identified_motor_lag_finds_a_blind_partial_wheel_sooner(sim: Simulator) -> None:
+    """Wheel 1 at half its command from t = 0 on its blind leg, motors lagging 120 ms: with
+    the lag identified (from the departure and the wave's own jumps) the spell's steps are
+    judged without the full allowance, and the wheel is named sooner than with the allowance
+    alone; the run reports the lag it found."""
+    f = [{"wheel": 1, "time": 0.0, "kind": "partial", "gamma": 0.5}]
+    delays, lags = {}, {}
+    for identify in (True, False):
+        sc = _blind_start(f, "auto").model_dump(mode="json")
+        sc["plant"] = {"type": "kinematic", "motor_tau": 0.12}
+        sc["estimator"]["identify_motor_lag"] = identify
+        det = sim.run(scenario_from_dict(sc), seed=2).metrics.detection
+        assert det.wheel == 1 and det.kind == "partial" and det.false_alarms == 0
+        delays[identify] = det.delay_s
+        assert det.calibration is not None
+        lags[identify] = det.calibration["motor_lag_s"]
+    assert lags[False] is None and lags[True] is not None and abs(lags[True] - 0.12) <= 0.03
+    assert delays[True] is not None and delays[False] is not None
+    assert delays[True] < delays[False] / 2
+
+
 def test_healthy_mission_with_probing_no_alarm_small_delay(sim: Simulator) -> None:
     on = sim.run(_blind_start([], "auto"), seed=1)
     off = sim.run(_blind_start([], "off"), seed=1)

@@ -355,3 +355,82 @@ def calibration_function(params: RobotParams) -> Compiled:
     vals = [xn, ca.vec(Pn), xu, ca.vec(Pu), nis, ll]
     fun = ca.Function("calibration_step", [v], [ca.densify(ca.vertcat(*vals))], ["inp"], ["out"])
     return Compiled(fun, inp, out)
+
+
+@lru_cache(maxsize=32)
+def lag_bank_function(params: RobotParams, rows: int, L: int) -> Compiled:
+    """One step of the motor-lag models (:mod:`omnifault.estimation.lag`): ``rows`` hypotheses
+    times ``L`` actuator models, filter ``m = h L + l``.
+
+    Each actuator model ``l`` turns the command ``w (n)`` into the step's mean wheel speeds
+    ``mean_l = w + (s_l - w) f_l`` and moves its speeds to ``w + (s_l - w) a_l`` (``s (n, L)``,
+    ``a, f (L)``: a first-order lag; ``a = f = 0``: none), with wheel-speed variances ``base +
+    c2_l d^2 + rel2 mean_l^2`` (``d (n)`` the allowance's decayed command changes). Filter ``m``
+    is a filter of :func:`bank_function` (state ``X (5, M)``, ``P (25, M)``) on hypothesis
+    ``h``'s model ``G, O, Sel (n, rows)``, ``qth (2, rows)`` (and ``Mix (n^2, rows)`` on more
+    than three wheels) driven by ``mean_l``; ``qfloor``, ``dt``, ``z``, ``r2`` and the
+    calibration ``kcal, bcal, Pcal`` are shared. The scores ``S (L, rows)`` learn the sample:
+    each filter's log-likelihood at most ``cap`` below its row's best, each row normalised to
+    its best, no model more than ``mem`` below it, nor a row's best more than ``mem`` below the
+    best row's.
+
+    Outputs: predicted ``Xp, Pp``, updated ``Xu, Pu``, ``LL (1, M)``, ``mean``, ``snext (n,
+    L)``, the scores after the sample ``Snew (L, rows)`` and each row's best before its
+    normalisation against the best row, ``top (rows)``.
+    """
+    n = params.n_wheels
+    M = rows * L
+    kin = casadi_kinematics(params).calibrated_jacobians
+    inp = Layout.of(
+        [("X", NX, M), ("P", NX * NX, M), ("s", n, L), ("w", n, 1), ("d", n, 1), ("a", L, 1),
+         ("f", L, 1), ("c2", L, 1), ("base", 1, 1), ("rel2", 1, 1), ("G", n, rows),
+         ("O", n, rows), ("Sel", n, rows), ("qth", 2, rows), ("qfloor", 3, 1), ("dt", 1, 1),
+         ("z", 3, 1), ("r2", 3, 1), ("kcal", n, 1), ("bcal", 1, 1), ("Pcal", (n + 1) ** 2, 1),
+         ("S", L, rows), ("cap", 1, 1), ("mem", 1, 1)]
+        + ([("Mix", n * n, rows)] if mixes(n) else [])
+    )
+    v = ca.SX.sym("inp", inp.size)
+    a = inp.symbols(v)
+    cal = (a["kcal"], a["bcal"], _sym(ca.reshape(a["Pcal"], n + 1, n + 1)))
+    w, d = a["w"], a["d"]
+    means, snext, qws = [], [], []
+    for l in range(L):
+        gap = a["s"][:, l] - w
+        m = w + gap * a["f"][l]
+        means.append(m)
+        snext.append(w + gap * a["a"][l])
+        qws.append(a["base"] + a["c2"][l] * d * d + a["rel2"] * m * m)
+    outs: dict[str, list[ca.SX]] = {k: [] for k in ["Xp", "Pp", "Xu", "Pu", "LL"]}
+    for h in range(rows):
+        mix = _mix_of(a, n, h)
+        for l in range(L):
+            k = h * L + l
+            xn, Pn, _F, _Q, _a = _predict_sym(
+                kin, n, a["X"][:, k], ca.reshape(a["P"][:, k], NX, NX), means[l], a["G"][:, h],
+                a["O"][:, h], a["Sel"][:, h], qws[l], a["qfloor"], a["qth"][:, h], a["dt"], cal,
+                mix,
+            )
+            xu, Pu, _e, _S, _nis, ll = _update_sym(xn, Pn, a["z"], a["r2"])
+            for key, val in zip(["Xp", "Pp", "Xu", "Pu", "LL"],
+                                [xn, ca.vec(Pn), xu, ca.vec(Pu), ll], strict=True):  # fmt: skip
+                outs[key].append(val)
+    LL = ca.vertcat(*outs["LL"])
+    cols, tops = [], []
+    for h in range(rows):
+        llr = LL[h * L : (h + 1) * L]
+        sc = a["S"][:, h] + ca.fmax(llr, ca.mmax(llr) - a["cap"])
+        top = ca.mmax(sc)
+        cols.append(ca.fmax(sc - top, -a["mem"]))
+        tops.append(top)
+    best = ca.mmax(ca.vertcat(*tops))
+    Snew = [c + ca.fmax(t - best, -a["mem"]) for c, t in zip(cols, tops, strict=True)]
+    blocks = [("Xp", NX, M), ("Pp", NX * NX, M), ("Xu", NX, M), ("Pu", NX * NX, M),
+              ("LL", 1, M), ("mean", n, L), ("snext", n, L), ("Snew", L, rows),
+              ("top", rows, 1)]
+    out = Layout.of(blocks)
+    vals = [ca.vec(ca.horzcat(*outs[k])) for k in ["Xp", "Pp", "Xu", "Pu", "LL"]]
+    vals += [ca.vec(ca.horzcat(*means)), ca.vec(ca.horzcat(*snext)),
+             ca.vec(ca.horzcat(*Snew)), ca.vertcat(*tops)]
+    fun = ca.Function(f"lag_bank_{rows}x{L}", [v], [ca.densify(ca.vertcat(*vals))], ["inp"],
+                      ["out"])  # fmt: skip
+    return Compiled(fun, inp, out)

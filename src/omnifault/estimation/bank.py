@@ -498,6 +498,17 @@ class FilterBank:
         self._first_free = True
         self._set_models()
 
+    def hypothesis_models(self) -> dict[str, FloatArray | None]:
+        """The models of the hypotheses' filters (the first ``H``): ``G, O, Sel (H, n)``,
+        ``qth (H, 2)``, ``Mix (H, n^2)`` (None on three wheels), their state ``X (H, 5)`` and
+        covariance ``P (H, 5, 5)``."""
+        H = self.H
+        return {
+            "G": self._G[:H], "O": self._O[:H], "Sel": self._Sel[:H], "qth": self._qth[:H],
+            "Mix": None if self._Mix is None else self._Mix[:H], "X": self.X[:H],
+            "P": self.P[:H],
+        }
+
     def filter_state(self, slot: int) -> tuple[FloatArray, FloatArray]:
         """Copies of the state (5,) and covariance (5, 5) of filter ``slot``."""
         return self.X[slot].copy(), self.P[slot].T.copy()

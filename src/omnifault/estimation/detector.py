@@ -7,7 +7,9 @@ innovations, ``S``, NIS, log-likelihoods of all hypotheses) is one compiled CasA
 
 :class:`FaultDetector` runs the pieces, one module each, in this order every step:
 
-1. :mod:`.bank` restarts the dormant filters (and the free-spinning and latched filters while
+1. :mod:`.lag` steps its lag models under every hypothesis; for a probing step an identified
+   motor lag that explains the sample replaces the allowance for command changes;
+   :mod:`.bank` restarts the dormant filters (and the free-spinning and latched filters while
    their tests have no evidence) and steps every filter (:class:`.FilterBank`) with the
    calibration in force and the wheel-speed noise of this command change (:mod:`.robust`);
 2. :mod:`.robust` gates the sample: one that no filter explains is rejected (the filters keep
@@ -89,6 +91,7 @@ from omnifault.estimation.decision import (
 from omnifault.estimation.free_wheel import FreeWheelTest
 from omnifault.estimation.history import BoundHistory
 from omnifault.estimation.kind import KindTracker, kind_posterior
+from omnifault.estimation.lag import MotorLag
 from omnifault.estimation.output import STATUSES, DetectorOutput, DetectorStatus
 from omnifault.estimation.probabilities import ModeProbabilities, apply_floor, freeze
 from omnifault.estimation.recovery import RecoveryWatch
@@ -222,6 +225,7 @@ class FaultDetector:
         self._cal = Calibration(params, self.dt, settings, self.pose_std)
         self._robust = RobustEvidence(settings, settings.max_sample_evidence * self._h)
         self._qnoise = CommandChangeNoise(self.n, self.dt, self.wheel_std, settings)
+        self._lag = MotorLag(params, self.dt, settings, self.pose_std, self.wheel_std, self.H)
         self._kinds = KindTracker(settings.kind_switch_probability)
         self._watch = RecoveryWatch(settings, self.n, self.dt, params.max_wheel_accel)
         self._prior_var = (settings.gamma_prior_std**2, settings.offset_prior_std**2)
@@ -256,6 +260,11 @@ class FaultDetector:
     def calibration(self) -> Calibration:
         """The online calibration (wheel and body radius scales)."""
         return self._cal
+
+    @property
+    def motor_lag(self) -> MotorLag:
+        """The motor-lag identification (:mod:`.lag`): the lag in force, its scores."""
+        return self._lag
 
     @property
     def skipped_updates(self) -> int:
@@ -318,11 +327,14 @@ class FaultDetector:
         self._recovered = False
         self._hold_until = 0.0
         self._rejected_now = False
+        self._relocalised = False
         self._w = np.zeros(self.n)
         self._bank.reset(q, Pq)
         self._cal.reset(q, Pq)
         self._robust.reset()
         self._qnoise.reset()
+        self._lag.reset()
+        self._lag.sync(self._bank.hypothesis_models())
         self._watch_healthy()
         self._status = DetectorStatus.HEALTHY
         self._last = self._make_output(
@@ -354,7 +366,11 @@ class FaultDetector:
         return self._last
 
     def step(
-        self, omega_cmd: ArrayLike, z: ArrayLike | None, dt: float | None = None
+        self,
+        omega_cmd: ArrayLike,
+        z: ArrayLike | None,
+        dt: float | None = None,
+        probing: bool = False,
     ) -> DetectorOutput:
         """Predict every hypothesis with ``omega_cmd``, then update with the pose ``z``.
 
@@ -369,6 +385,10 @@ class FaultDetector:
             Length of the interval [s] when it is not the nominal ``dt`` (a robot's irregular
             sample times): every filter predicts over it. The information bound assumes the
             nominal sample time and is not given for a run with other intervals.
+        probing : bool
+            ``omega_cmd`` is (partly) a designed probe (:mod:`omnifault.runtime.mission_probe`,
+            the self-test): with ``lag_allowance: probing`` an identified motor lag and its
+            small allowance are used for this step only (:mod:`.lag`).
         """
         w = check_vector("omega_cmd", omega_cmd, self.n)
         zv = measurement_or_none(z)
@@ -379,20 +399,31 @@ class FaultDetector:
         self._prepare_filters(w)
         self._k += 1
         self._t = self._k * self.dt if not self._irregular else self._t + h
-        if self._history is not None:
-            self._history.append(self._t, w, bank.pose(ref), zv is not None)
         self._w = w
         self._watch.command(w)
-        var = self._qnoise.step(w)
-        bank.set_wheel_variance(var)
         cal = self._cal
+        lag, qn = self._lag, self._qnoise
+        qn.step(w)
+        # the lag models first: the lag in force judges this sample only if it explains it
+        lag.evaluate(w, zv, qn.change, bank.hypothesis_models(),
+                     (cal.scale, cal.yaw_scale, cal.cov))  # fmt: skip
+        tight = (probing or self.settings.lag_allowance == "always") and lag.explains()
+        var = qn.variance(lag.noise if tight else self.settings.command_change_noise)
+        wm = lag.lagged if tight else w  # what the motors turn over the step
+        if self._history is not None:
+            self._history.append(self._t, wm, bank.pose(ref), zv is not None)
+        bank.set_wheel_variance(var)
         bank.set_calibration(cal.scale, cal.yaw_scale, cal.cov)
-        r = bank.step(w, zv, ref)
+        r = bank.step(wm, zv, ref)
         used = zv is not None and not self._reject(r, zv)
         H = self.H
         blind, frozen = freeze(r.sep[:H].tolist(), r.lsep.tolist(), ref, self.settings.freeze_kl)
         est = self._estimate
-        cal.step(w, zv if used else None, est.gamma, est.offset, var,
+        lag.commit(used)
+        if self._relocalised:  # the lag models restart where the bank's filters did
+            lag.sync(bank.hypothesis_models())
+            self._relocalised = False
+        cal.step(wm, zv if used else None, est.gamma, est.offset, var,
                  self._calibration_mask(used, blind), bank.mix(ref))  # fmt: skip
         if used:
             new = self._learn(r, blind, frozen)
@@ -424,6 +455,7 @@ class FaultDetector:
         if rob.relocalise_now():
             self._bank.relocalise(z, self._R)
             self._cal.relocalise(z, self._R)
+            self._relocalised = True
         return True
 
     def _calibration_mask(self, used: bool, blind: list[bool]) -> FloatArray | None:
@@ -732,6 +764,8 @@ class FaultDetector:
         assert first is not None
         self._event(first.slot, self._kinds.kind or "locked", "recovered")
         self._bank.restore()
+        self._lag.rebase()
+        self._lag.sync(self._bank.hypothesis_models())
         self._watch_healthy()
         self._recovered = True
         self._hold_until = self._t + self.settings.calibration_hold_s
@@ -746,6 +780,8 @@ class FaultDetector:
             for h, lab in enumerate(self._labels)
         )
         self._bank.rebase(slot)
+        self._lag.rebase()
+        self._lag.sync(self._bank.hypothesis_models())
         self._probs.reset(slot)
         if self._bank.free_slot is not None:
             self._bank.start_free_filter(slot - 1)
@@ -856,6 +892,7 @@ class FaultDetector:
         self._bank.set_sample_time(h)
         self._cal.set_sample_time(h)
         self._qnoise.set_sample_time(h)
+        self._lag.set_sample_time(h)
 
     def information_bound_s(
         self,

@@ -40,7 +40,9 @@ of ``Delta`` per step then gets about ``2 c Delta`` (its lag error is ``Delta ta
 ``Delta`` at 150 ms); the last change alone (measured first) left the hard acceleration after a
 recovered jam unexplained and 7 of 57 jams were decided again within seconds. Large after the
 jumps that follow a decision (where the second-fault false alarms came from), zero in steady
-driving, where the fault evidence is.
+driving, where the fault evidence is. For the steps of a probe, once the motors' lag is
+identified (:mod:`.lag`), the bank is stepped with the command through that lag and a tenth
+of this allowance.
 
 Measured
 --------
@@ -190,15 +192,23 @@ class CommandChangeNoise:
         self._d = np.zeros(self.n)
         self.var = np.full(self.n, self.base)
 
+    @property
+    def change(self) -> FloatArray:
+        """``d`` (n,): the past command changes of each wheel, each decayed [rad/s]."""
+        return self._d
+
     def step(self, omega: FloatArray) -> FloatArray:
         """Variances [rad^2/s^2] (n,) for the step commanded ``omega``."""
-        if self.c <= 0:
-            return self.var
         change = np.abs(omega - self._last)
         self._last = omega.copy()
         # the lag's error is the sum of the past changes, each decaying with the lag
         self._d = change + self.decay * self._d
-        self.var = self.base + (self.c * self._d) ** 2
+        return self.variance(self.c)
+
+    def variance(self, c: float) -> FloatArray:
+        """Variances (n,) of this step with the allowance ``c`` in place of
+        ``command_change_noise`` (an identified lag's, :mod:`.lag`); they stay in force."""
+        self.var = self.base + (c * self._d) ** 2
         return self.var
 
     def over(self, commands: FloatArray) -> FloatArray:

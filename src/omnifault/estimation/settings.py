@@ -118,6 +118,28 @@ class DetectorSettings(BaseModel):
         the sum of the past command changes, each decaying with ``motor_lag_s``; in [0, 5].
     motor_lag_s : float
         Decay time [s] of that error (the slowest motor lag allowed for), in [0, 2].
+    identify_motor_lag : bool or None
+        Learn the motors' first-order lag from the pose (:mod:`.lag`): once one lag of
+        ``motor_lag_grid_s`` explains the motion better than the allowance, every hypothesis
+        is stepped with the command through that lag and the allowance
+        ``lag_residual_noise`` instead of ``command_change_noise`` (see ``lag_allowance``).
+        ``None`` (default): on three wheels, off on more (a partial wheel of four named during
+        a probing spell is later taken for a free-spinning one).
+    motor_lag_grid_s : list of float
+        The lags [s] tried, 1 to 16 values in [0, 2], increasing.
+    lag_residual_noise : float
+        ``command_change_noise`` while a lag is in force (the error of a lag half a grid
+        step off), in [0, 5].
+    lag_select_log_odds : float
+        Log-odds [nats] the lag models together need over the allowance for one of them to be
+        in force, in (0, 50].
+    lag_memory_log_odds : float
+        No model's score falls more than this below the best [nats]: a changed lag is learned
+        again within as much evidence, in (0, 1000].
+    lag_allowance : {"probing", "always"}
+        When an identified lag replaces the allowance: ``probing`` only for the commands of a
+        probe (a mission's probing spell, the self-test; elsewhere the full allowance also
+        covers a one-period skid), ``always`` at every step.
 
     Robust evidence (:mod:`.robust`)
     --------------------------------
@@ -209,6 +231,15 @@ class DetectorSettings(BaseModel):
     calibration_hold_s: float = Field(default=3.0, ge=0, le=60.0, description="[s]")
     command_change_noise: float = Field(default=0.75, ge=0, le=5.0)
     motor_lag_s: float = Field(default=0.15, ge=0, le=2.0, description="[s]")
+    identify_motor_lag: bool | None = None
+    motor_lag_grid_s: list[float] = Field(
+        default_factory=lambda: [0.0, 0.03, 0.06, 0.09, 0.12, 0.15, 0.18, 0.21],
+        min_length=1, max_length=16, description="[s]",
+    )
+    lag_residual_noise: float = Field(default=0.1, ge=0, le=5.0)
+    lag_select_log_odds: float = Field(default=5.0, gt=0, le=50.0, description="[nats]")
+    lag_memory_log_odds: float = Field(default=30.0, gt=0, le=1000.0, description="[nats]")
+    lag_allowance: Literal["probing", "always"] = "probing"
     outlier_gate: float | None = Field(default=25.0, gt=3.0, le=1e6, description="[NIS]")
     relocalise_after: int = Field(default=3, ge=1, le=100, description="[samples]")
     huber_nis: float | None = Field(default=9.0, gt=0, le=1e6, description="[NIS]")
@@ -225,6 +256,15 @@ class DetectorSettings(BaseModel):
     kind_simplicity_log_odds: float = Field(default=2.0, ge=0, le=20.0, description="[nats]")
     kind_switch_probability: float = Field(default=0.9, ge=0.5, lt=1.0)
     keep_history: bool = True
+
+    @field_validator("motor_lag_grid_s")
+    @classmethod
+    def _lag_grid(cls, v: list[float]) -> list[float]:
+        if any(not math.isfinite(t) or not 0 <= t <= 2.0 for t in v) or any(
+            b <= a for a, b in zip(v, v[1:], strict=False)
+        ):
+            raise ValueError(f"motor_lag_grid_s must be increasing values in [0, 2] s, got {v}")
+        return [float(t) for t in v]
 
     @field_validator("pose_std")
     @classmethod

@@ -411,6 +411,8 @@ class Navigator:
         # commands sent over the last latency + 1 periods, oldest first: the oldest took the
         # robot to the pose measured now, the others are predicted forward
         self._sent: deque[FloatArray] = deque([self._zeros] * (d + 1), maxlen=d + 1)
+        # whether each of them carried a probe (the detector's allowance for it, :mod:`.lag`)
+        self._sent_probing: deque[bool] = deque([False] * (d + 1), maxlen=d + 1)
         self._clock = _Clock(last_t=t, last_pose_t=t if self._have_pose else None)
         self._plan = _Plan()
         self._blind: tuple[str, ...] = ()
@@ -488,6 +490,7 @@ class Navigator:
         if plan and not (done and not self.hold_at_goal):
             self._watch_blindness(info)
         self._sent.append(u)
+        self._sent_probing.append(self._probing)
         decision = out.decision if out is not None else None
         self._state = self._make_state(t, x_hat, gamma, offset, out, info)
         return Command(wheel_speeds=u, done=done, status=status, decision=decision,
@@ -530,7 +533,7 @@ class Navigator:
             # the robot's real elapsed time; an interval within 1e-9 s of the nominal one keeps
             # the nominal (a simulated loop's k * dt clock)
             h = elapsed if elapsed > 0 and abs(elapsed - self.dt) > 1e-9 else None
-            self._out = det.step(self._sent[0], z, dt=h)
+            self._out = det.step(self._sent[0], z, dt=h, probing=self._sent_probing[0])
         return np.asarray(self._out.x_hat, dtype=float), self._out
 
     def _fault(self, t: float, out: DetectorOutput | None) -> tuple[FloatArray, FloatArray, bool]:

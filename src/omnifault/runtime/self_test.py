@@ -281,10 +281,11 @@ def run_self_test(
         if decisions and k * dt >= decisions[0].time_s + KIND_STEPS * dt - 1e-9:
             break
         sent.append(plan[k])
-        est.append(det.step(plan[k], measurement_or_none(robot(plan[k].copy()))).x_hat)
+        est.append(det.step(plan[k], measurement_or_none(robot(plan[k].copy())),
+                            probing=True).x_hat)  # fmt: skip
     for u in rest:
         sent.append(u)
-        est.append(det.step(u, measurement_or_none(robot(u.copy()))).x_hat)
+        est.append(det.step(u, measurement_or_none(robot(u.copy())), probing=True).x_hat)
     return _report(det, np.array(sent).reshape(-1, n), np.array(est), z0)
 
 

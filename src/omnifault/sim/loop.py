@@ -415,6 +415,8 @@ def _detection(
         "wheel_scale_std": [float(v) for v in std[:-1]],
         # first order: std of 1 / b is std(b) / b^2
         "body_scale_std": float(std[-1] / cal.yaw_scale**2),
+        # the motors' lag in force (None: not identified, the allowance in force)
+        "motor_lag_s": det.motor_lag.tau,
     }
     return detection_metrics(
         det.decisions, faults, applicable=ctrl.scores_detection, kind=out.kind,

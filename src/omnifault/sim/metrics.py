@@ -48,15 +48,16 @@ class DetectionMetrics:
     (``{time_s, wheel, kind, event}``, event ``decided``, ``second fault``, ``kind`` or
     ``recovered``), ``rejected_samples`` the pose samples the outlier gate rejected and
     ``calibration`` the final estimate ``{wheel_scale: [...], body_scale, wheel_scale_std:
-    [...], body_scale_std}`` (true over nominal radii). ``blind_s`` ``{"wheel 1": s, ...}`` is
-    how long the plan left each wheel's failure out of sight (None: the controller does not
-    say; :mod:`omnifault.estimation.blindness`), ``self_test`` the report of the self-test
-    before departure (None when none ran; :class:`omnifault.runtime.SelfTestReport`).
-    ``probing_s`` is the time the navigator spent probing inside the mission and
-    ``probe_excursion_m`` / ``probe_heading_deg`` the largest open-loop displacement and
-    heading change of the extra commands it sent over a spell, on the healthy model, each
-    period's from the pose the robot had (None: the controller does not probe;
-    :mod:`omnifault.runtime.mission_probe`).
+    [...], body_scale_std, motor_lag_s}`` (true over nominal radii; the motors' identified lag
+    [s], None while none is in force: :mod:`omnifault.estimation.lag`). ``blind_s`` ``{"wheel
+    1": s, ...}`` is how long the plan left each wheel's failure out of sight (None: the
+    controller does not say; :mod:`omnifault.estimation.blindness`), ``self_test`` the report of
+    the self-test before departure (None when none ran;
+    :class:`omnifault.runtime.SelfTestReport`). ``probing_s`` is the time the navigator spent
+    probing inside the mission and ``probe_excursion_m`` / ``probe_heading_deg`` the largest
+    open-loop displacement and heading change of the extra commands it sent over a spell, on the
+    healthy model, each period's from the pose the robot had (None: the controller does not
+    probe; :mod:`omnifault.runtime.mission_probe`).
     """
 
     detected: bool | None = False
