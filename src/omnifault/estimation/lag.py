@@ -54,7 +54,8 @@ found on the lag plant is within a grid step of the plant's (``tests/test_motor_
 ``python benchmarks/robustness_quick.py --hours 3 --faults 8 --jams 4 --workers 1`` (probing
 on, the off-model cells): 0 false alarms in 3.1 fault-free hours, isolation 1.00, kind 0.99,
 delay median 0.44 s, p95 1.51 s (0.45 / 1.55 s before: only probing steps changed). With
-``lag_allowance: always`` (``--estimator '{"lag_allowance": "always"}'``): see the README.
+``lag_allowance: always`` (``--estimator '{"lag_allowance": "always"}'``): 0 false alarms,
+kind 0.99, 0.44 / 1.45 s, but one of the nine one-period skids of the robustness tests decided.
 On four wheels the identification is off by default: with it, partial wheels named during a
 spell were later taken for free-spinning ones (right kind 163/204 on ``omni4-x``,
 ``benchmarks/active_diagnosis.py --preset omni4-x --profiles lag-on``).
