@@ -88,11 +88,13 @@ PROFILES: dict[str, dict[str, Any]] = {
     "lag-on": {"probe": {}, "estimator": {"identify_motor_lag": True}},
 }
 #: Probe designs of the blind start with probing (``navigator.mission_probe`` overrides):
-#: the default, the default within 5 deg, and the wave on the blind wheel alone within 5 deg
-#: over two periods (the design before the corner wave).
+#: the default, the default within 5 deg and within 45 deg (the largest heading bound the
+#: settings allow), and the wave on the blind wheel alone within 5 deg over two periods (the
+#: design before the corner wave).
 PROBE_VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "heading-5": {"max_heading_deg": 5.0},
+    "heading-45": {"max_heading_deg": 45.0},
     "wheel-5": {"direction": "wheel", "max_heading_deg": 5.0, "half_period_steps": 2},
 }
 #: The blind start: first leg along the body x axis (wheel 1 does not turn), then along y.
