@@ -5,7 +5,7 @@ Usage::
     python benchmarks/active_diagnosis.py [--quick] [--seeds 20] [--profiles default,fast]
         [--mujoco-seeds 0] [--blind-seeds 10] [--probe-runs 207] [--probe-plants nominal]
         [--probe-variants default] [--preset omni3] [--other-seeds 3]
-        [--healthy-seeds 20] [--repeats 5] [--skip-cost]
+        [--healthy-seeds 20] [--cost-variant default] [--repeats 5] [--skip-cost]
         [--out benchmarks/results/active_diagnosis.json]
 
 A count of 0 (``--seeds``, ``--blind-seeds``, ``--probe-runs``, ``--other-seeds``,
@@ -360,19 +360,23 @@ def probing_other_wheel(seeds: int, sim: Simulator | None = None) -> dict[str, A
     return out
 
 
-def probing_cost(seeds: int, sim: Simulator | None = None) -> dict[str, Any]:
+def probing_cost(
+    seeds: int, sim: Simulator | None = None, probe: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """Healthy missions with and without probing (same seed): the three blind-start missions
-    and the ``healthy`` scenario, ``seeds`` seeds each."""
+    and the ``healthy`` scenario, ``seeds`` seeds each; the probe's settings changed by
+    ``probe`` (a design of :data:`PROBE_VARIANTS`)."""
     sim = sim or Simulator()
     rows = []
     for seed in range(seeds):
         missions = [(f"blind start wheel {j}",
-                     lambda p, j=j, seed=seed: _blind_scenario(j, [], p, seed))
+                     lambda p, j=j, seed=seed: _blind_scenario(j, [], p, seed, probe=probe))
                     for j in (1, 2, 3)]  # fmt: skip
 
         def healthy(p: str) -> Any:
             d = load_scenario("healthy").model_dump(mode="json")
             d["navigator"]["probing"] = p
+            d["navigator"]["mission_probe"].update(probe or {})
             return scenario_from_dict(d)
 
         missions.append(("healthy", healthy))
@@ -513,6 +517,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help="seeds of each healthy mission with and without probing")
     ap.add_argument("--repeats", type=int, default=5, help="missions per blindness cost")
     ap.add_argument("--skip-cost", action="store_true", help="do not time the blindness watch")
+    ap.add_argument("--cost-variant", default="default",
+                    help="probe design of the healthy missions (--healthy-seeds)")
     ap.add_argument("--out", default="benchmarks/results/active_diagnosis.json")
     a = ap.parse_args(argv)
     profiles = [p for p in a.profiles.split(",") if p]
@@ -527,6 +533,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for v in variants:
         if v not in PROBE_VARIANTS:
             ap.error(f"--probe-variants: {v!r} is not one of {', '.join(PROBE_VARIANTS)}")
+    if a.cost_variant not in PROBE_VARIANTS:
+        ap.error(f"--cost-variant: {a.cost_variant!r} is not one of {', '.join(PROBE_VARIANTS)}")
     seeds = 3 if a.quick else a.seeds
     plants = ["nominal", "lag"] if a.quick else ["nominal", "calibration", "lag"]
     t0 = time.perf_counter()
@@ -567,7 +575,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             o = ow[name]
             print(f"  {name:10s} {o['delay_median_s']:5.2f} {o['delay_p95_s']:5.2f}   "
                   f"{o['excess_median_s']:5.2f} {o['excess_max_s']:5.2f}  missed {o['missed']}")
-    pc = probing_cost(1 if a.quick else a.healthy_seeds)
+    pc = probing_cost(1 if a.quick else a.healthy_seeds, probe=PROBE_VARIANTS[a.cost_variant])
     report["probing_cost"] = pc
     if pc["missions"]:
         print(f"healthy missions with / without probing: {pc['missions']} pairs, "

@@ -92,6 +92,9 @@ def test_probing_blind_start_on_another_plant_alone(
     with pytest.raises(SystemExit):
         ad.main(["--probe-variants", "loud"])
     assert "--probe-variants: 'loud' is not one of" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        ad.main(["--cost-variant", "loud"])
+    assert "--cost-variant: 'loud' is not one of" in capsys.readouterr().err
 
 
 def test_registered_with_the_bench_launcher() -> None:
