@@ -143,3 +143,16 @@ def test_four_wheels_leave_the_identification_off_unless_asked() -> None:
     det = FaultDetector(RobotParams.preset("mecanum4"), DT)
     assert not det.motor_lag.enabled and det.motor_lag.tau is None
     assert FaultDetector(P3, DT).motor_lag.enabled
+
+
+@pytest.mark.parametrize("wheel", [1, 2, 3])
+def test_lag_allowance_always_does_not_decide_a_one_period_skid(wheel: int) -> None:
+    """The lag at every step still lets the next samples reverse a one-period skid: the
+    "explains" test judges the samples the lag does not explain with the full allowance
+    (without it, wheel 2's skid at 12.05 s was decided)."""
+    from test_robust_detector import drive
+
+    for t in (12.05, 23.35, 31.75):
+        det, _ = drive(t + 5.0, locked={wheel: (t, t + 0.1)}, seed=wheel,
+                       settings=DetectorSettings(lag_allowance="always"))  # fmt: skip
+        assert det.decisions == []

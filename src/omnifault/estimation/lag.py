@@ -37,8 +37,10 @@ self-test), or at every step with ``always``, every hypothesis is stepped with t
 through the lag in force and its residual allowance, as long as the lag explains the sample
 (the best row's likelihood within a nat of the unknown model's): a transient no first-order lag
 follows (an acceleration limit, a bump) is judged with the full allowance. Outside probes the
-full allowance stays (``probing``, the default): it also covers a wheel that skids for one
-period (``tests/test_robust_detector.py``), which the lag's residual allowance does not.
+full allowance stays (``probing``, the default): the passive decisions stay those measured over
+the full robustness grid (``benchmarks/robustness.py``); ``always`` is measured on the quick
+grid only (below). Before the "explains" test an earlier cut with ``always`` decided one of the
+nine one-period skids of ``tests/test_robust_detector.py`` (the final one none).
 
 Measured
 --------
@@ -55,7 +57,7 @@ found on the lag plant is within a grid step of the plant's (``tests/test_motor_
 on, the off-model cells): 0 false alarms in 3.1 fault-free hours, isolation 1.00, kind 0.99,
 delay median 0.44 s, p95 1.51 s (0.45 / 1.55 s before: only probing steps changed). With
 ``lag_allowance: always`` (``--estimator '{"lag_allowance": "always"}'``): 0 false alarms,
-kind 0.99, 0.44 / 1.45 s, but one of the nine one-period skids of the robustness tests decided.
+kind 0.99, 0.44 / 1.45 s, jams given back 29/38.
 On four wheels the identification is off by default: with it, partial wheels named during a
 spell were later taken for free-spinning ones (right kind 163/204 on ``omni4-x``,
 ``benchmarks/active_diagnosis.py --preset omni4-x --profiles lag-on``).

@@ -138,8 +138,8 @@ class DetectorSettings(BaseModel):
         again within as much evidence, in (0, 1000].
     lag_allowance : {"probing", "always"}
         When an identified lag replaces the allowance: ``probing`` only for the commands of a
-        probe (a mission's probing spell, the self-test; elsewhere the full allowance also
-        covers a one-period skid), ``always`` at every step.
+        probe (a mission's probing spell, the self-test; elsewhere the decisions are those
+        of the detector without identification), ``always`` at every step.
 
     Robust evidence (:mod:`.robust`)
     --------------------------------
