@@ -63,6 +63,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -521,20 +522,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                     help="probe design of the healthy missions (--healthy-seeds)")
     ap.add_argument("--out", default="benchmarks/results/active_diagnosis.json")
     a = ap.parse_args(argv)
-    profiles = [p for p in a.profiles.split(",") if p]
-    for p in profiles:
-        if p not in PROFILES:
-            ap.error(f"--profiles: {p!r} is not one of {', '.join(PROFILES)}")
-    probe_plants = [p for p in a.probe_plants.split(",") if p]
-    for p in probe_plants:
-        if p not in PLANTS:
-            ap.error(f"--probe-plants: {p!r} is not one of {', '.join(PLANTS)}")
-    variants = [v for v in a.probe_variants.split(",") if v]
-    for v in variants:
-        if v not in PROBE_VARIANTS:
-            ap.error(f"--probe-variants: {v!r} is not one of {', '.join(PROBE_VARIANTS)}")
-    if a.cost_variant not in PROBE_VARIANTS:
-        ap.error(f"--cost-variant: {a.cost_variant!r} is not one of {', '.join(PROBE_VARIANTS)}")
+
+    def names(option: str, value: str, allowed: Sequence[str]) -> list[str]:
+        """The comma list ``value`` of ``option``, every name one of ``allowed``."""
+        out = [v for v in value.split(",") if v]
+        for v in out:
+            if v not in allowed:
+                ap.error(f"{option}: {v!r} is not one of {', '.join(allowed)}")
+        return out
+
+    profiles = names("--profiles", a.profiles, list(PROFILES))
+    probe_plants = names("--probe-plants", a.probe_plants, PLANTS)
+    variants = names("--probe-variants", a.probe_variants, list(PROBE_VARIANTS))
+    names("--cost-variant", a.cost_variant, list(PROBE_VARIANTS))
     seeds = 3 if a.quick else a.seeds
     plants = ["nominal", "lag"] if a.quick else ["nominal", "calibration", "lag"]
     t0 = time.perf_counter()

@@ -120,8 +120,12 @@ def test_lag_allowance_always_uses_the_lag_on_every_step() -> None:
     s = DetectorSettings(lag_allowance="always")
     a, oa = run(0.12, 10.0, seed=5, settings=s)
     b, ob = run(0.12, 10.0, seed=5, probing=True)
+    c, oc = run(0.12, 10.0, seed=5)
     for x, y in zip(oa, ob, strict=True):
         np.testing.assert_array_equal(x.probabilities, y.probabilities)
+    # and not as the passive steps of the default: the lag was in force and used
+    assert a.motor_lag.tau is not None
+    assert any(not np.array_equal(x.x_hat, y.x_hat) for x, y in zip(oa, oc, strict=True))
 
 
 @pytest.mark.parametrize(
@@ -137,7 +141,7 @@ def test_without_identification_nothing_is_identified() -> None:
     assert det.motor_lag.tau is None and det.motor_lag.learned_steps == 0
 
 
-def test_four_wheels_leave_the_identification_off_unless_asked() -> None:
+def test_four_wheels_leave_the_identification_off_by_default() -> None:
     """On a base of four wheels the default keeps the allowance (a partial wheel named during a
     probing spell was later taken for a free-spinning one); three wheels identify."""
     det = FaultDetector(RobotParams.preset("mecanum4"), DT)

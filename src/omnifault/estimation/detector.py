@@ -403,12 +403,13 @@ class FaultDetector:
         self._watch.command(w)
         cal = self._cal
         lag, qn = self._lag, self._qnoise
-        qn.step(w)
+        var = qn.step(w)
         # the lag models first: the lag in force judges this sample only if it explains it
         lag.evaluate(w, zv, qn.change, bank.hypothesis_models(),
                      (cal.scale, cal.yaw_scale, cal.cov))  # fmt: skip
         tight = (probing or self.settings.lag_allowance == "always") and lag.explains()
-        var = qn.variance(lag.noise if tight else self.settings.command_change_noise)
+        if tight:
+            var = qn.variance(lag.noise)
         wm = lag.lagged if tight else w  # what the motors turn over the step
         if self._history is not None:
             self._history.append(self._t, wm, bank.pose(ref), zv is not None)

@@ -206,8 +206,8 @@ class CommandChangeNoise:
         return self.variance(self.c)
 
     def variance(self, c: float) -> FloatArray:
-        """Variances (n,) of this step with the allowance ``c`` in place of
-        ``command_change_noise`` (an identified lag's, :mod:`.lag`); they stay in force."""
+        """Variances (n,) of this step with the allowance ``c`` (``command_change_noise`` in
+        :meth:`step`; an identified lag's in its place, :mod:`.lag`); they stay in force."""
         self.var = self.base + (c * self._d) ** 2
         return self.var
 
